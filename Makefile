@@ -1,0 +1,50 @@
+# ff — every set-up step lives here so that a fresh clone needs only `make demo` / `make test`.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := demo
+
+PYTHON ?= python3.11
+VENV := .venv
+VENV_STAMP := $(VENV)/.ff-installed
+# Sourced before every step that needs ROS: the venv (its activate script also puts the venv on
+# AMENT_PREFIX_PATH / CMAKE_PREFIX_PATH, see tools/venv_ros_hook.sh) and, once built, the workspace.
+ROS_ENV := source $(VENV)/bin/activate && { [ ! -f install/setup.bash ] || source install/setup.bash; }
+# Each run gets its own DDS domain and stays on this machine, so parallel runs never hear each other.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+RUN_DOMAIN_ID := $(shell echo $$(( $$$$ % 200 + 1 )))
+
+.PHONY: venv build test demo bench lint format clean
+
+venv: $(VENV_STAMP)
+
+$(VENV_STAMP): requirements.txt tools/fix_ros_cmake_paths.py tools/venv_ros_hook.sh
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --upgrade "pip==$$(sed -n 's/^pip==//p' requirements.txt)"
+	$(VENV)/bin/python -m pip install --quiet --no-deps -r requirements.txt
+	$(VENV)/bin/python -m pip check
+	$(VENV)/bin/python tools/fix_ros_cmake_paths.py $(VENV)
+	grep -q 'ff: venv_ros_hook' $(VENV)/bin/activate || cat tools/venv_ros_hook.sh >> $(VENV)/bin/activate
+	touch $@
+
+build: venv
+	$(ROS_ENV) && colcon build --symlink-install --event-handlers console_direct- --cmake-args -DBUILD_TESTING=OFF
+
+test: build
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m pytest -q test
+
+demo: build
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m ff_kinematics.demo --bag-root bags
+
+bench: build
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python bench/run_all.py
+
+lint: venv
+	$(VENV)/bin/ruff check src test bench tools
+	$(VENV)/bin/ruff format --check src test bench tools
+
+format: venv
+	$(VENV)/bin/ruff format src test bench tools
+	$(VENV)/bin/ruff check --fix src test bench tools
+
+clean:
+	rm -rf build install log

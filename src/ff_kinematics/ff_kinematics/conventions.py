@@ -1,0 +1,113 @@
+"""The one place that defines the package's conventions and checks inputs against them.
+
+- SI units, radians (REP 103).
+- A pose is a 7-vector ``[x, y, z, qx, qy, qz, qw]``: position, then a unit quaternion in (x, y, z, w) order,
+  of a frame in ``world`` (the base pose is that of ``base_link``).
+- A twist is ``[vx, vy, vz, wx, wy, wz]`` in world axes: the linear velocity of a named point (the frame
+  origin unless said otherwise) and the angular velocity.
+- Momentum is ``[px, py, pz, lx, ly, lz]``: total linear momentum and angular momentum about the system
+  centre of mass, world axes (Pinocchio's centroidal momentum ``h_g``).
+
+Bad input raises ``ValueError`` with a message naming the argument.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+QUATERNION_TOLERANCE = 1e-6
+"""A pose quaternion whose norm differs from 1 by more than this is rejected; closer ones are normalised."""
+
+
+def as_vector(name: str, value, size: int) -> np.ndarray:
+    """Return ``value`` as a finite float64 vector of length ``size`` or raise ValueError naming ``name``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be a numeric vector of length {size}: {error}") from None
+    if array.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {array.shape}")
+    if not np.isfinite(array).all():
+        bad = np.flatnonzero(~np.isfinite(array)).tolist()
+        raise ValueError(f"{name} must be finite; entries {bad} are {array[bad].tolist()}")
+    return array
+
+
+def as_matrix(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of ``shape`` or raise ValueError naming ``name``."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be a numeric array of shape {shape}: {error}") from None
+    if array.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name} must be finite")
+    return array
+
+
+def as_scalar(name: str, value, *, positive: bool = False) -> float:
+    """Return ``value`` as a finite float (optionally > 0) or raise ValueError naming ``name``."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(number) or (positive and number <= 0.0):
+        raise ValueError(f"{name} must be {'a positive' if positive else 'a'} finite number, got {number}")
+    return number
+
+
+def as_pose(name: str, pose) -> np.ndarray:
+    """Validate a pose 7-vector and return a copy with its quaternion normalised.
+
+    >>> as_pose("base_pose", [0, 0, 0, 0, 0, 0, 1]).tolist()
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    """
+    array = as_vector(name, pose, 7).copy()
+    array[3:] /= quaternion_norm(name, array[3:])
+    return array
+
+
+def quaternion_norm(name: str, quaternion: np.ndarray) -> float:
+    """Norm of a finite (x, y, z, w) quaternion; ValueError if it is not unit within QUATERNION_TOLERANCE."""
+    norm = math.sqrt(float(quaternion @ quaternion))
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise ValueError(
+            f"{name} quaternion (x, y, z, w) = {quaternion.tolist()} has norm {norm:.9g}; "
+            f"it must be unit within {QUATERNION_TOLERANCE:g}"
+        )
+    return norm
+
+
+def pose_to_se3(pose: np.ndarray) -> pin.SE3:
+    """SE3 of an already validated pose 7-vector."""
+    return pin.XYZQUATToSE3(pose)
+
+
+def se3_to_pose(placement: pin.SE3) -> np.ndarray:
+    """Pose 7-vector ``[x, y, z, qx, qy, qz, qw]`` of an SE3."""
+    return pin.SE3ToXYZQUAT(placement)
+
+
+def skew(vector: np.ndarray) -> np.ndarray:
+    """The matrix S(x) with S(x) y = x × y (the paper's S)."""
+    x, y, z = vector
+    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
+
+
+def check_rigid_body_inertia(name: str, mass: float, inertia: np.ndarray) -> None:
+    """ValueError unless mass > 0 and the 3×3 inertia is symmetric with moments obeying the triangle inequality."""
+    if not mass > 0.0:
+        raise ValueError(f"{name} mass must be positive, got {mass}")
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-9 * max(1.0, np.abs(inertia).max())):
+        raise ValueError(f"{name} inertia must be symmetric, got {inertia.tolist()}")
+    moments = np.linalg.eigvalsh(inertia)
+    slack = 1e-9 * max(1.0, moments.max())
+    if moments.min() <= 0.0 or moments[0] + moments[1] < moments[2] - slack:
+        raise ValueError(
+            f"{name} inertia has principal moments {moments.tolist()}; they must be positive and obey the "
+            "triangle inequality (I1 + I2 >= I3)"
+        )

@@ -1,0 +1,55 @@
+"""Momentum-conserving integration of the free-floating robot under commanded joint rates.
+
+The joint rates are held constant over the step (the ros2_control velocity-controller convention). The base
+twist is not integrated from dynamics: at every stage it is solved from momentum conservation, eq. (8),
+and the base pose moves on SE(3) by the exponential map (Pinocchio's ``integrate`` of the free-flyer) in a
+Runge-Kutta-Munthe-Kaas scheme (:mod:`ff_kinematics.lie`), RK4 by default.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ff_kinematics.conventions import as_scalar, as_vector
+from ff_kinematics.lie import rkmk_step, se3_bracket, tableau
+from ff_kinematics.robot import FreeFloatingRobot
+
+_NO_VECTOR_STATE = np.zeros(0)
+
+
+def integrate(
+    robot: FreeFloatingRobot, q, base_pose, qdot, dt: float, momentum=None, method: str = "rk4"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Advance ``(q, base_pose)`` by ``dt`` seconds with joint rates ``qdot`` held over the step.
+
+    The total momentum (``[linear; angular about the system CoM]``, world axes) stays ``momentum``
+    (default zero), so the system centre of mass moves uniformly (stays put at zero momentum). ``dt`` may
+    be negative (time reversal). ``method``: "rk4" (default, 4 momentum solves), "midpoint" (2) or
+    "euler" (1). On the reference robot at 5 deg/s and dt = 0.01 s, RK4 keeps the centre of mass within
+    1e-12 m over 60 s (see test_kinematics_integrator.py).
+
+    Returns ``(q_next, base_pose_next)``; joint angles advance exactly by ``qdot * dt``.
+    """
+    qdot = as_vector("qdot", qdot, robot.n)
+    dt = as_scalar("dt", dt)
+    momentum = None if momentum is None else as_vector("momentum", momentum, 6)
+    scheme = tableau(method)
+    model, data = robot.model, robot._data
+    start = robot.full_configuration(q, base_pose)
+    tangent = np.zeros(model.nv)
+    columns = robot._columns
+
+    def stage_configuration(theta: np.ndarray, node: float) -> np.ndarray:
+        tangent[:6] = theta
+        tangent[columns] = (node * dt) * qdot
+        return pin.integrate(model, start, tangent)
+
+    def base_velocity(theta: np.ndarray, _x: np.ndarray, node: float) -> tuple[np.ndarray, np.ndarray]:
+        pin.computeCentroidalMap(model, data, stage_configuration(theta, node))
+        return robot._base_velocity(qdot, momentum), _NO_VECTOR_STATE
+
+    theta, _ = rkmk_step(base_velocity, se3_bracket, 6, _NO_VECTOR_STATE, dt, scheme)
+    end = stage_configuration(theta, 1.0)
+    q_next = np.asarray(q, dtype=float) + dt * qdot
+    return q_next, end[:7].copy()

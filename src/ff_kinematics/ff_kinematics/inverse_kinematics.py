@@ -1,0 +1,41 @@
+"""The redundancy resolution of the paper's section 2: right pseudo-inverse and null-space projector."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _as_wide_jacobian(jacobian) -> np.ndarray:
+    jacobian = np.asarray(jacobian, dtype=float)
+    if jacobian.ndim != 2 or jacobian.shape[0] > jacobian.shape[1]:
+        raise ValueError(f"jacobian must be a 2-D array with no more rows than columns, got shape {jacobian.shape}")
+    return jacobian
+
+
+def pseudo_inverse(jacobian) -> np.ndarray:
+    """Right pseudo-inverse J† = J^T (J J^T)^-1, paper eq. (2).
+
+    Exists only where J has full row rank; at a singularity raise ValueError (use damped least squares).
+
+    >>> pseudo_inverse(np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])).round(3).tolist()
+    [[1.0, 0.0], [0.0, 0.5], [0.0, 0.0]]
+    """
+    jacobian = _as_wide_jacobian(jacobian)
+    try:
+        # solve((J J^T), J)^T = J^T (J J^T)^-T and J J^T is symmetric.
+        result = np.linalg.solve(jacobian @ jacobian.T, jacobian).T
+    except np.linalg.LinAlgError:
+        raise ValueError("J J^T is singular: the pseudo-inverse of eq. (2) does not exist here") from None
+    if not np.isfinite(result).all():
+        raise ValueError("jacobian must be finite and of full row rank for eq. (2)")
+    return result
+
+
+def null_space_projector(jacobian) -> np.ndarray:
+    """Projector E - J† J onto the null space of J, paper eq. (3) (the operator applied to phi).
+
+    >>> null_space_projector(np.array([[1.0, 0.0]])).tolist()
+    [[0.0, 0.0], [0.0, 1.0]]
+    """
+    jacobian = _as_wide_jacobian(jacobian)
+    return np.eye(jacobian.shape[1]) - pseudo_inverse(jacobian) @ jacobian

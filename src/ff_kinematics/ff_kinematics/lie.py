@@ -1,0 +1,108 @@
+"""Runge-Kutta-Munthe-Kaas (RKMK) steps on a Lie group times a vector space.
+
+The group part moves with a body velocity xi (g' = g xi), written g(t) = g0 exp(theta(t)); theta obeys
+theta' = dexp_{-theta}^{-1}(xi) = xi + 1/2 [theta, xi] + 1/12 [theta, [theta, xi]] + ..., which an ordinary
+Runge-Kutta scheme integrates in the (flat) Lie algebra. Order p needs the series up to ad^(p-2)
+(Munthe-Kaas 1998), so RK4 keeps both brackets and the second-order schemes need none.
+Used for the spacecraft base on SE(3) and the target's attitude on SO(3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Tableau:
+    """Explicit Butcher tableau: stage rows a_ij, weights b_i, nodes c_i, and dexp^-1 terms kept."""
+
+    rows: tuple[tuple[float, ...], ...]
+    weights: tuple[float, ...]
+    brackets: int
+
+    @property
+    def nodes(self) -> tuple[float, ...]:
+        return tuple(sum(row) for row in self.rows)
+
+
+TABLEAUS = {
+    "euler": Tableau(rows=((),), weights=(1.0,), brackets=0),
+    "midpoint": Tableau(rows=((), (0.5,)), weights=(0.0, 1.0), brackets=0),
+    "rk4": Tableau(
+        rows=((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), weights=(1 / 6, 1 / 3, 1 / 3, 1 / 6), brackets=2
+    ),
+}
+
+
+def tableau(method: str) -> Tableau:
+    """The tableau of ``method`` ("euler", "midpoint" or "rk4"), or ValueError."""
+    try:
+        return TABLEAUS[method]
+    except KeyError:
+        raise ValueError(f"unknown integration method {method!r}; choose from {sorted(TABLEAUS)}") from None
+
+
+Field = Callable[[np.ndarray, np.ndarray, float], tuple[np.ndarray, np.ndarray]]
+Bracket = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def rkmk_step(
+    field: Field, bracket: Bracket, algebra_size: int, x0: np.ndarray, dt: float, scheme: Tableau
+) -> tuple[np.ndarray, np.ndarray]:
+    """One RKMK step. Returns ``(theta, x1)``: the group moves to g0 exp(theta), the vector part to x1.
+
+    ``field(theta, x, node)`` gives the body velocity and dx/dt at the stage point g0 exp(theta), x, at
+    time t0 + node * dt.
+    """
+    corrected: list[np.ndarray] = []
+    slopes: list[np.ndarray] = []
+    for row, node in zip(scheme.rows, scheme.nodes, strict=True):
+        theta = np.zeros(algebra_size)
+        x = x0.copy()
+        for coefficient, velocity, slope in zip(row, corrected, slopes, strict=False):
+            if coefficient:
+                theta += (dt * coefficient) * velocity
+                x += (dt * coefficient) * slope
+        velocity, slope = field(theta, x, node)
+        corrected.append(_dexp_inverse(bracket, theta, velocity, scheme.brackets))
+        slopes.append(slope)
+    theta = dt * sum(weight * velocity for weight, velocity in zip(scheme.weights, corrected, strict=True))
+    x1 = x0 + dt * sum(weight * slope for weight, slope in zip(scheme.weights, slopes, strict=True))
+    return theta, x1
+
+
+def _dexp_inverse(bracket: Bracket, theta: np.ndarray, velocity: np.ndarray, terms: int) -> np.ndarray:
+    """dexp_{-theta}^{-1}(velocity) truncated after ``terms`` brackets (0, 1 or 2)."""
+    if terms == 0:
+        return velocity
+    once = bracket(theta, velocity)
+    result = velocity + 0.5 * once
+    if terms >= 2:
+        result += bracket(theta, once) / 12.0
+    return result
+
+
+def so3_bracket(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Lie bracket of so(3) as 3-vectors: a × b (written out: np.cross costs ~20 µs per call)."""
+    ax, ay, az = a.tolist()
+    bx, by, bz = b.tolist()
+    return np.array((ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx))
+
+
+def se3_bracket(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Lie bracket of se(3) twists [v; w]: ad_a b = [w_a × v_b + v_a × w_b; w_a × w_b] (Pinocchio's cross)."""
+    vx, vy, vz, wx, wy, wz = a.tolist()
+    ux, uy, uz, ox, oy, oz = b.tolist()
+    return np.array(
+        (
+            wy * uz - wz * uy + vy * oz - vz * oy,
+            wz * ux - wx * uz + vz * ox - vx * oz,
+            wx * uy - wy * ux + vx * oy - vy * ox,
+            wy * oz - wz * oy,
+            wz * ox - wx * oz,
+            wx * oy - wy * ox,
+        )
+    )

@@ -1,0 +1,164 @@
+"""sim_node (node ``ff_sim``): the plant for the rest of the suite — a free-floating chaser and a tumbling target.
+
+Subscribes ``joint_velocity_commands`` (std_msgs/Float64MultiArray, rad/s in robot.joint_names order,
+the ros2_control velocity-controller convention). Every 1/publish_rate seconds it advances the
+simulation (ff_kinematics.simulation) by that step and publishes ``joint_states``, ``base_pose``,
+``base_twist``, ``target_pose`` and ``target_twist`` (poses in ``world``, twists in world axes).
+``~/reset`` (ff_msgs/srv/ResetSimulation) sets the chaser, arm and target state.
+"""
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_kinematics.simulation import Simulation
+from ff_kinematics.target import TargetSatellite, TumblingTarget
+from ff_msgs.srv import ResetSimulation
+from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
+from ff_msgs_py.node_tools import Param, ReasonLog, declare_parameters, run_node
+
+DEG = np.pi / 180.0
+PARAMS = (
+    *ROBOT_PARAMS,
+    Param("publish_rate", 100.0, "simulation step and publication rate (Hz)", minimum=1.0, maximum=5000.0),
+    Param("initial_joint_positions", [0.3, -0.6, 0.2, 1.4, -0.3, 0.8, 0.1], "rad, robot.joint_names order (arm only: wheels start at 0)"),
+    Param("initial_base_pose", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "[x y z qx qy qz qw] of base_link in world"),
+    Param("momentum", [0.0] * 6, "total momentum [linear (N s); angular about the CoM (N m s)], world axes"),
+    Param("command_timeout", 0.5, "s without a command after which the joints are stopped", minimum=0.0),
+    Param("target_urdf", "", "URDF of the target satellite; empty = the reference target"),
+    Param("target_initial_pose", [3.5, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0], "[x y z qx qy qz qw] of the target in world"),
+    Param("target_angular_velocity", [0.0, 0.0, 4.0 * DEG], "initial target angular velocity, world axes (rad/s)"),
+    Param("target_linear_velocity", [0.0, 0.0, 0.0], "target centre-of-mass velocity, world axes (m/s)"),
+    Param("world_frame", "world", "frame of the published poses"),
+)
+
+
+class SimNode(Node):
+    default_name = "ff_sim"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.default_name, **kwargs)
+        self.params = params = declare_parameters(self, PARAMS)
+        self.robot = robot = load_robot(params)
+        satellite = (
+            TargetSatellite.from_urdf(params["target_urdf"]) if params["target_urdf"] else TargetSatellite.reference()
+        )
+        target = TumblingTarget(
+            satellite,
+            params["target_initial_pose"],
+            params["target_angular_velocity"],
+            params["target_linear_velocity"],
+        )
+        self.sim = Simulation(
+            robot,
+            target,
+            self.full_joint_vector(params["initial_joint_positions"]),
+            np.asarray(params["initial_base_pose"], dtype=float),
+            momentum=np.asarray(params["momentum"], dtype=float),
+            command_timeout=params["command_timeout"],
+        )
+        self.dt = 1.0 / params["publish_rate"]
+        self.reject = ReasonLog(self.get_logger().warning)
+        self.joint_state_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.base_pose_pub = self.create_publisher(PoseStamped, "base_pose", 10)
+        self.base_twist_pub = self.create_publisher(TwistStamped, "base_twist", 10)
+        self.target_pose_pub = self.create_publisher(PoseStamped, "target_pose", 10)
+        self.target_twist_pub = self.create_publisher(TwistStamped, "target_twist", 10)
+        self.create_subscription(Float64MultiArray, "joint_velocity_commands", self.on_command, 10)
+        self.create_service(ResetSimulation, "~/reset", self.on_reset)
+        self.create_timer(self.dt, self.on_tick)
+        self.publish_state()
+        self.get_logger().info(f"simulating {robot.n} joints {robot.joint_names} at {params['publish_rate']} Hz")
+
+    def full_joint_vector(self, positions) -> np.ndarray:
+        """Joint positions for every joint: arm-only vectors leave the wheels at zero."""
+        positions = np.asarray(positions, dtype=float)
+        n_arm = len(self.robot.arm_joint_names)
+        if positions.shape == (n_arm,) and n_arm != self.robot.n:
+            positions = np.concatenate([positions, np.zeros(self.robot.n - n_arm)])
+        if positions.shape != (self.robot.n,):
+            raise ValueError(f"expected {self.robot.n} (or {n_arm} arm) joint positions, got {positions.size}")
+        return positions
+
+    def on_command(self, message: Float64MultiArray) -> None:
+        try:
+            self.sim.command(float64_multi_array_to_array(message, self.robot.n))
+        except ValueError as error:
+            self.reject(f"joint_velocity_commands rejected: {error}")
+
+    def on_reset(self, request: ResetSimulation.Request, response: ResetSimulation.Response):
+        try:
+            self.sim.reset(self.requested_joint_positions(request), self.requested(request.base_pose, self.sim.state.base_pose),
+                           self.requested_target(request))  # fmt: skip
+        except ValueError as error:
+            response.success, response.message = False, str(error)
+            self.get_logger().warning(f"reset refused: {error}")
+            return response
+        self.publish_state()
+        response.success, response.message = True, "state set"
+        return response
+
+    @staticmethod
+    def requested(values, current) -> np.ndarray:
+        """A request field, or the current value where the field is empty."""
+        return np.asarray(values, dtype=float) if len(values) else current
+
+    def requested_joint_positions(self, request: ResetSimulation.Request) -> np.ndarray:
+        if not len(request.joint_names):
+            return self.full_joint_vector(request.joint_positions) if len(request.joint_positions) else self.sim.state.q
+        if len(request.joint_names) != len(request.joint_positions):
+            raise ValueError("joint_names and joint_positions differ in length")
+        unknown = sorted(set(request.joint_names) - set(self.robot.joint_names))
+        if unknown:
+            raise ValueError(f"unknown joints {unknown}")
+        q = self.sim.state.q.copy()
+        q[[self.robot.joint_names.index(name) for name in request.joint_names]] = request.joint_positions
+        return q
+
+    def requested_target(self, request: ResetSimulation.Request) -> TumblingTarget | None:
+        fields = (request.target_pose, request.target_angular_velocity, request.target_linear_velocity)
+        if not any(len(field) for field in fields):
+            return None
+        current = self.sim.target
+        return TumblingTarget(
+            current.satellite,
+            self.requested(request.target_pose, current.pose()),
+            self.requested(request.target_angular_velocity, current.angular_velocity),
+            self.requested(request.target_linear_velocity, current.linear_velocity),
+        )
+
+    def on_tick(self) -> None:
+        self.sim.step(self.dt)
+        self.publish_state()
+
+    def publish_state(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        frame = self.params["world_frame"]
+        state, target = self.sim.state, self.sim.target
+
+        def pose_message(pose):
+            message = PoseStamped(pose=array_to_pose(pose))
+            message.header.stamp, message.header.frame_id = stamp, frame
+            return message
+
+        def twist_message(twist):
+            message = TwistStamped(twist=array_to_twist(twist))
+            message.header.stamp, message.header.frame_id = stamp, frame
+            return message
+
+        # The base pose goes out first: a consumer pairing each joint state with the latest base pose
+        # (the kinematics node) then always pairs states of the same instant.
+        self.base_pose_pub.publish(pose_message(state.base_pose))
+        self.base_twist_pub.publish(twist_message(state.base_twist))
+        self.target_pose_pub.publish(pose_message(target.pose()))
+        self.target_twist_pub.publish(twist_message(target.twist()))
+        joint_state = JointState(name=list(self.robot.joint_names), position=state.q.tolist(), velocity=state.joint_rates.tolist())
+        joint_state.header.stamp = stamp
+        self.joint_state_pub.publish(joint_state)
+
+
+def main(args=None) -> None:
+    run_node(SimNode, args)

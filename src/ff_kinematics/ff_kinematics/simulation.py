@@ -1,0 +1,95 @@
+"""The plant: a free-floating chaser driven by joint-rate commands, and a tumbling target.
+
+What `ff_sim` runs, without ROS. A joint-rate command is what a ros2_control velocity controller
+receives; the plant holds it (``command_timeout`` after which it stops the joints, as a safety
+against a dead commander), saturates it at the joints' velocity limits and stops each joint at its
+position limits (a joint arrives on its stop, never past it), then advances the chaser with the momentum-conserving integrator and the target
+with Euler's equations.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from ff_kinematics.conventions import as_pose, as_vector
+from ff_kinematics.integrator import integrate
+from ff_kinematics.robot import FreeFloatingRobot
+from ff_kinematics.target import TumblingTarget
+
+
+def plant_joint_rates(
+    q: np.ndarray,
+    command: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    velocity_limits: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """Joint rates a real arm executes over ``dt``: saturated per joint, and stopping on the position limits."""
+    rates = np.clip(command, -velocity_limits, velocity_limits)
+    return np.clip(rates, (lower - q) / dt, (upper - q) / dt)
+
+
+@dataclasses.dataclass
+class ChaserState:
+    q: np.ndarray
+    base_pose: np.ndarray
+    joint_rates: np.ndarray
+    base_twist: np.ndarray
+
+
+class Simulation:
+    """Chaser + target advanced in fixed steps; time is ``steps * dt`` whatever the wall clock does."""
+
+    def __init__(
+        self,
+        robot: FreeFloatingRobot,
+        target: TumblingTarget,
+        q0: np.ndarray,
+        base_pose0: np.ndarray,
+        momentum: np.ndarray | None = None,
+        command_timeout: float = 0.5,
+    ):
+        self.robot = robot
+        self.target = target
+        self.momentum = None if momentum is None else np.asarray(momentum, dtype=float)
+        self.command_timeout = command_timeout
+        self.time = 0.0
+        self._command_time = -np.inf
+        self.reset(q0, base_pose0)
+
+    def reset(self, q: np.ndarray, base_pose: np.ndarray, target: TumblingTarget | None = None) -> None:
+        """Set the chaser at rest in (q, base_pose), and the target if given; all checked before anything changes."""
+        q = as_vector("joint positions", q, self.robot.n)
+        if np.any(q < self.robot.lower) or np.any(q > self.robot.upper):
+            raise ValueError(f"joint positions {q.tolist()} outside the joint limits")
+        base_pose = as_pose("base pose", base_pose)
+        zero = np.zeros(self.robot.n)
+        self.state = ChaserState(q, base_pose, zero, self.robot.base_twist(q, base_pose, zero, self.momentum))
+        self._command = zero
+        if target is not None:
+            self.target = target
+
+    def command(self, joint_rates: np.ndarray) -> None:
+        """Set the joint-rate command (rad/s, robot.joint_names order) from now on."""
+        joint_rates = np.asarray(joint_rates, dtype=float)
+        if joint_rates.shape != (self.robot.n,):
+            raise ValueError(f"expected {self.robot.n} joint rates, got {joint_rates.size}")
+        if not np.all(np.isfinite(joint_rates)):
+            raise ValueError(f"joint rate command contains NaN or Inf: {joint_rates.tolist()}")
+        self._command = joint_rates.copy()
+        self._command_time = self.time
+
+    def step(self, dt: float) -> None:
+        command = self._command if self.time - self._command_time <= self.command_timeout else np.zeros(self.robot.n)
+        robot, state = self.robot, self.state
+        rates = plant_joint_rates(state.q, command, robot.lower, robot.upper, robot.velocity_limits, dt)
+        q, base_pose = integrate(robot, state.q, state.base_pose, rates, dt, self.momentum)
+        self.state = ChaserState(q, base_pose, rates, robot.base_twist(q, base_pose, rates, self.momentum))
+        self.target.step(dt)
+        self.time += dt
+
+
+def sinusoidal_joint_rates(t: float, amplitudes: np.ndarray, periods: np.ndarray, phases: np.ndarray) -> np.ndarray:
+    """A scripted joint motion: q̇_i(t) = a_i sin(2π t / T_i + φ_i), rad/s; each joint's rate stays within a_i."""
+    return amplitudes * np.sin(2.0 * np.pi * t / periods + phases)

@@ -1,0 +1,200 @@
+"""The target satellite: its mass properties, collision geometry and docking frame, and its tumbling motion.
+
+The target frame is the URDF root link (``target``); its pose is a 7-vector in ``world`` like any pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ff_kinematics.conventions import (
+    as_matrix,
+    as_pose,
+    as_scalar,
+    as_vector,
+    check_rigid_body_inertia,
+    pose_to_se3,
+    se3_to_pose,
+)
+from ff_kinematics.lie import rkmk_step, so3_bracket, tableau
+from ff_kinematics.robot import reference_urdf
+
+
+@dataclass(frozen=True, eq=False)
+class TargetSatellite:
+    """Rigid target: mass, centre of mass and inertia (about the CoM) in the target frame, docking frame.
+
+    ``collision_geometries`` pairs each coal geometry with its placement in the target frame.
+    """
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    docking_placement: pin.SE3 = field(default_factory=pin.SE3.Identity)
+    collision_geometries: tuple[tuple[coal.CollisionGeometry, pin.SE3], ...] = ()
+    name: str = "target"
+
+    def __post_init__(self):
+        object.__setattr__(self, "mass", as_scalar("target mass", self.mass, positive=True))
+        object.__setattr__(self, "com", as_vector("target com", self.com, 3).copy())
+        object.__setattr__(self, "inertia", as_matrix("target inertia", self.inertia, (3, 3)).copy())
+        check_rigid_body_inertia("target", self.mass, self.inertia)
+
+    @classmethod
+    def from_urdf(cls, path, docking_frame: str = "docking_point") -> TargetSatellite:
+        """Load a one-body URDF (fixed children allowed) with a ``docking_frame``."""
+        with open(path) as stream:
+            return cls.from_urdf_string(stream.read(), docking_frame)
+
+    @classmethod
+    def from_urdf_string(cls, xml: str, docking_frame: str = "docking_point") -> TargetSatellite:
+        """As :meth:`from_urdf`, from the URDF text."""
+        try:
+            model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
+            collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
+        except (RuntimeError, ValueError) as error:
+            raise ValueError(f"cannot parse target URDF: {error}") from None
+        if model.njoints != 2:
+            raise ValueError("the target URDF must describe a single rigid body (only fixed joints)")
+        if not model.existFrame(docking_frame):
+            raise ValueError(f"target URDF has no frame {docking_frame!r}")
+        body = model.inertias[1]
+        geometries = tuple((g.geometry, g.placement.copy()) for g in collision.geometryObjects)
+        return cls(
+            mass=body.mass,
+            com=body.lever.copy(),
+            inertia=body.inertia.copy(),
+            docking_placement=model.frames[model.getFrameId(docking_frame)].placement.copy(),
+            collision_geometries=geometries,
+            name=model.name,
+        )
+
+    @classmethod
+    def reference(cls) -> TargetSatellite:
+        """The packaged reference target (``target.urdf``; see ROBOTS.md)."""
+        return cls.from_urdf_string(reference_urdf("target"))
+
+    @property
+    def docking_offset(self) -> np.ndarray:
+        """Pose 7-vector of the docking frame in the target frame."""
+        return se3_to_pose(self.docking_placement)
+
+
+class TumblingTarget:
+    """Torque-free rigid body: Euler's equations I w' = -w × I w (body axes) and attitude on SO(3).
+
+    The centre of mass moves uniformly with ``linear_velocity``. Integrated by RKMK4
+    (:mod:`ff_kinematics.lie`) in sub-steps of at most ``max_step`` seconds.
+
+    >>> target = TumblingTarget.uniform_spin(TargetSatellite.reference(), [0, 0, 0, 0, 0, 0, 1], np.radians(4))
+    >>> start = target.docking_pose()
+    >>> target.step(90.0)  # one revolution at 4 deg/s: the docking point is back
+    >>> bool(np.allclose(target.docking_pose()[:3], start[:3], atol=1e-9))
+    True
+    """
+
+    def __init__(
+        self,
+        satellite: TargetSatellite,
+        pose,
+        angular_velocity,
+        linear_velocity=(0.0, 0.0, 0.0),
+        max_step: float = 0.01,
+    ):
+        """``pose`` of the target frame, ``angular_velocity`` (world axes, rad/s), CoM ``linear_velocity``."""
+        self.satellite = satellite
+        self.max_step = as_scalar("max_step", max_step, positive=True)
+        placement = pose_to_se3(as_pose("target pose", pose))
+        self._rotation = placement.rotation.copy()
+        self._com = placement.act(satellite.com)
+        self._body_rate = self._rotation.T @ as_vector("angular_velocity", angular_velocity, 3)
+        self._com_velocity = as_vector("linear_velocity", linear_velocity, 3).copy()
+        self._inverse_inertia = np.linalg.inv(satellite.inertia)
+        self.time = 0.0
+
+    @classmethod
+    def uniform_spin(
+        cls, satellite: TargetSatellite, pose, rate: float, axis=(0.0, 0.0, 1.0), **kwargs
+    ) -> TumblingTarget:
+        """Uniform spin at ``rate`` rad/s about ``axis`` (target-frame unit vector, a principal axis).
+
+        The paper's scenario (section 5.2): ``rate = np.radians(4)`` about the target's z axis.
+        """
+        axis = as_vector("axis", axis, 3)
+        axis = axis / np.linalg.norm(axis)
+        moment = satellite.inertia @ axis
+        if np.linalg.norm(moment - (axis @ moment) * axis) > 1e-9 * np.linalg.norm(satellite.inertia):
+            raise ValueError(f"axis {axis.tolist()} is not a principal axis of the target; the spin would not be uniform")
+        rotation = pose_to_se3(as_pose("target pose", pose)).rotation
+        return cls(satellite, pose, rotation @ axis * as_scalar("rate", rate), **kwargs)
+
+    def copy(self) -> TumblingTarget:
+        """An independent copy of the current state."""
+        other = object.__new__(TumblingTarget)
+        other.__dict__.update({k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()})
+        return other
+
+    def step(self, dt: float) -> None:
+        """Advance the state by ``dt`` seconds (sub-steps of at most ``max_step``)."""
+        dt = as_scalar("dt", dt)
+        count = max(1, int(np.ceil(abs(dt) / self.max_step)))
+        scheme = tableau("rk4")
+        for _ in range(count):
+            self._substep(dt / count, scheme)
+        self._com = self._com + dt * self._com_velocity
+        self.time += dt
+
+    def _substep(self, dt: float, scheme) -> None:
+        inertia, inverse = self.satellite.inertia, self._inverse_inertia
+
+        def euler_equations(_theta, body_rate, _node):
+            return body_rate, inverse @ -so3_bracket(body_rate, inertia @ body_rate)  # so(3) bracket = a × b
+
+        theta, self._body_rate = rkmk_step(euler_equations, so3_bracket, 3, self._body_rate, dt, scheme)
+        self._rotation = self._rotation @ pin.exp3(theta)
+
+    # ----------------------------------------------------------------------------------- read-outs
+    @property
+    def _placement(self) -> pin.SE3:
+        return pin.SE3(self._rotation, self._com - self._rotation @ self.satellite.com)
+
+    def pose(self) -> np.ndarray:
+        """Pose 7-vector of the target frame in ``world``."""
+        return se3_to_pose(self._placement)
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """Angular velocity, world axes."""
+        return self._rotation @ self._body_rate
+
+    def _point_twist(self, point: np.ndarray) -> np.ndarray:
+        omega = self.angular_velocity
+        return np.concatenate((self._com_velocity + so3_bracket(omega, point - self._com), omega))
+
+    def twist(self) -> np.ndarray:
+        """Twist of the target frame: its origin's velocity and the angular velocity, world axes."""
+        return self._point_twist(self._placement.translation)
+
+    def docking_pose(self) -> np.ndarray:
+        """Pose 7-vector of the docking frame in ``world``."""
+        return se3_to_pose(self._placement * self.satellite.docking_placement)
+
+    def docking_twist(self) -> np.ndarray:
+        """Twist of the docking frame: the docking point's velocity and the angular velocity, world axes."""
+        return self._point_twist((self._placement * self.satellite.docking_placement).translation)
+
+    def center_of_mass(self) -> np.ndarray:
+        """Centre of mass in ``world``."""
+        return self._com.copy()
+
+    def angular_momentum(self) -> np.ndarray:
+        """Angular momentum about the centre of mass, world axes (conserved)."""
+        return self._rotation @ (self.satellite.inertia @ self._body_rate)
+
+    def kinetic_energy(self) -> float:
+        """Rotational kinetic energy 1/2 w . I w (conserved)."""
+        return 0.5 * float(self._body_rate @ self.satellite.inertia @ self._body_rate)

@@ -1,0 +1,23 @@
+# The kinematics demo: ff_sim driven by a scripted joint motion, ff_kinematics publishing J*,
+# everything recorded. Run by `make demo` (python -m ff_kinematics.demo), or by hand:
+#   ff launch install/ff_kinematics/share/ff_kinematics/launch/kinematics_demo.yaml bag_dir:=bags/x
+arguments:
+  bag_dir: bags/kinematics_demo
+  duration: "20.0"
+processes:
+  - name: recorder
+    command: [ff, record, -o, $(var bag_dir), --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*)$"]
+    ready: "[Rr]ecording"
+    required: false
+  - name: ff_sim
+    package: ff_kinematics
+    executable: sim_node
+    parameters: [$(find-pkg-share ff_kinematics)/config/sim.yaml]
+  - name: ff_kinematics
+    package: ff_kinematics
+    executable: kinematics_node
+    parameters: [$(find-pkg-share ff_kinematics)/config/kinematics.yaml]
+  - name: scripted_joint_motion
+    package: ff_kinematics
+    executable: scripted_joint_motion
+    ros_arguments: [-p, "duration:=$(var duration)"]

@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ff_kinematics</name>
+  <version>0.1.0</version>
+  <description>Free-floating robot kinematics: generalized Jacobian, manipulability, null-space objectives, last-link theorem, reaction wheels and singular regions; the kinematics and simulator nodes.</description>
+  <maintainer email="ff-dev@example.com">ff developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ff_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

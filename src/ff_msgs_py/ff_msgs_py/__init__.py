@@ -1,0 +1,1 @@
+"""numpy <-> message helpers, MCAP bag tools and the ff command of the ff suite."""

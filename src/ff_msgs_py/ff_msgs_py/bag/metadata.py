@@ -1,0 +1,190 @@
+"""A bag's ``metadata.yaml`` (rosbag2 metadata version 9), written and read as rosbag2 Jazzy does.
+
+>>> topic = TopicInfo("/joint_states", "sensor_msgs/msg/JointState", [], "RIHS01_ab", message_count=3)
+>>> meta = BagMetadata.single_file("run_0.mcap", [topic], starting_time=10, duration=5)
+>>> BagMetadata.from_text(meta.to_text()) == meta
+True
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from ff_msgs_py.bag.qos import QosProfile, profiles_from_yaml, profiles_to_nodes
+from ff_msgs_py.bag.yaml_style import dump
+
+METADATA_FILE = "metadata.yaml"
+METADATA_VERSION = 9
+TOP_LEVEL_KEY = "rosbag2_bagfile_information"
+# rosbag2 opens a bag with starting_time = time_point::max(); an empty bag keeps it.
+NO_MESSAGES_START = 2**63 - 1
+
+
+@dataclass
+class TopicInfo:
+    """A recorded topic: what ``topics_with_message_count`` holds for it."""
+
+    name: str
+    type: str
+    offered_qos_profiles: list[QosProfile]
+    type_description_hash: str
+    serialization_format: str = "cdr"
+    message_count: int = 0
+
+    def to_node(self) -> dict:
+        return {
+            "topic_metadata": {
+                "name": self.name,
+                "type": self.type,
+                "serialization_format": self.serialization_format,
+                "offered_qos_profiles": profiles_to_nodes(self.offered_qos_profiles),
+                "type_description_hash": self.type_description_hash,
+            },
+            "message_count": self.message_count,
+        }
+
+    @classmethod
+    def from_node(cls, node: dict) -> "TopicInfo":
+        topic = node["topic_metadata"]
+        return cls(
+            name=topic["name"],
+            type=topic["type"],
+            offered_qos_profiles=profiles_from_yaml(topic.get("offered_qos_profiles")),
+            type_description_hash=topic.get("type_description_hash", ""),
+            serialization_format=topic["serialization_format"],
+            message_count=int(node["message_count"]),
+        )
+
+
+@dataclass
+class FileInfo:
+    """One storage file of the bag, as listed under ``files``."""
+
+    path: str
+    starting_time: int
+    duration: int
+    message_count: int
+
+    def to_node(self) -> dict:
+        return {
+            "path": self.path,
+            "starting_time": {"nanoseconds_since_epoch": self.starting_time},
+            "duration": {"nanoseconds": self.duration},
+            "message_count": self.message_count,
+        }
+
+    @classmethod
+    def from_node(cls, node: dict) -> "FileInfo":
+        return cls(
+            path=node["path"],
+            starting_time=int(node["starting_time"]["nanoseconds_since_epoch"]),
+            duration=int(node["duration"]["nanoseconds"]),
+            message_count=int(node["message_count"]),
+        )
+
+
+@dataclass
+class BagMetadata:
+    """Everything ``metadata.yaml`` holds; times in nanoseconds since the epoch."""
+
+    relative_file_paths: list[str]
+    starting_time: int
+    duration: int
+    message_count: int
+    topics: list[TopicInfo]
+    files: list[FileInfo]
+    storage_identifier: str = "mcap"
+    compression_format: str = ""
+    compression_mode: str = ""
+    custom_data: dict[str, str] = field(default_factory=dict)
+    ros_distro: str = "jazzy"
+    version: int = METADATA_VERSION
+
+    @classmethod
+    def single_file(
+        cls, file_name: str, topics: list[TopicInfo], starting_time: int, duration: int, ros_distro: str = "jazzy"
+    ) -> "BagMetadata":
+        """Metadata of a one-file bag, the counts summed from ``topics``."""
+        count = sum(topic.message_count for topic in topics)
+        return cls(
+            relative_file_paths=[file_name],
+            starting_time=starting_time,
+            duration=duration,
+            message_count=count,
+            topics=topics,
+            files=[FileInfo(file_name, starting_time, duration, count)],
+            ros_distro=ros_distro,
+        )
+
+    def to_node(self) -> dict:
+        """The mapping under ``rosbag2_bagfile_information``, keys in rosbag2's order."""
+        return {
+            "version": self.version,
+            "storage_identifier": self.storage_identifier,
+            "duration": {"nanoseconds": self.duration},
+            "starting_time": {"nanoseconds_since_epoch": self.starting_time},
+            "message_count": self.message_count,
+            "topics_with_message_count": [topic.to_node() for topic in self.topics],
+            "compression_format": self.compression_format,
+            "compression_mode": self.compression_mode,
+            "relative_file_paths": list(self.relative_file_paths),
+            "files": [file.to_node() for file in self.files],
+            "custom_data": dict(self.custom_data) or None,
+            "ros_distro": self.ros_distro,
+        }
+
+    def to_text(self) -> str:
+        """The text of ``metadata.yaml``."""
+        return dump({TOP_LEVEL_KEY: self.to_node()})
+
+    def serialized(self) -> str:
+        """The MCAP ``rosbag2`` metadata record's ``serialized_metadata`` value."""
+        return dump(self.to_node())
+
+    @classmethod
+    def from_node(cls, node: dict) -> "BagMetadata":
+        try:
+            version = int(node["version"])
+            if version > METADATA_VERSION:
+                raise ValueError(f"rosbag2 metadata version {version} is newer than {METADATA_VERSION}")
+            return cls(
+                relative_file_paths=list(node["relative_file_paths"]),
+                starting_time=int(node["starting_time"]["nanoseconds_since_epoch"]),
+                duration=int(node["duration"]["nanoseconds"]),
+                message_count=int(node["message_count"]),
+                topics=[TopicInfo.from_node(topic) for topic in node["topics_with_message_count"] or []],
+                files=[FileInfo.from_node(file) for file in node.get("files") or []],
+                storage_identifier=node["storage_identifier"],
+                compression_format=node.get("compression_format", ""),
+                compression_mode=node.get("compression_mode", ""),
+                custom_data=dict(node.get("custom_data") or {}),
+                ros_distro=node.get("ros_distro", ""),
+                version=version,
+            )
+        except (KeyError, TypeError) as error:
+            raise ValueError(f"malformed rosbag2 metadata: missing or invalid {error}") from None
+
+    @classmethod
+    def from_text(cls, text: str) -> "BagMetadata":
+        document = yaml.safe_load(text)
+        if not isinstance(document, dict) or TOP_LEVEL_KEY not in document:
+            raise ValueError(f"not rosbag2 metadata: no {TOP_LEVEL_KEY!r} mapping")
+        return cls.from_node(document[TOP_LEVEL_KEY])
+
+    def save(self, directory: Path) -> None:
+        """Write ``directory/metadata.yaml`` (via a temporary file, so a reader never sees half of it)."""
+        target = Path(directory) / METADATA_FILE
+        temporary = target.with_suffix(".yaml.tmp")
+        temporary.write_text(self.to_text())
+        temporary.replace(target)
+
+    @classmethod
+    def load(cls, directory: Path) -> "BagMetadata":
+        path = Path(directory) / METADATA_FILE
+        if not path.is_file():
+            raise ValueError(
+                f"{directory} has no {METADATA_FILE}: not a finished bag "
+                "(a recording that was killed can be rebuilt with `ff bag recover FILE -o DIR`)"
+            )
+        return cls.from_text(path.read_text())

@@ -1,0 +1,70 @@
+"""YAML emitted in yaml-cpp's block style, the way rosbag2 writes ``metadata.yaml``.
+
+rosbag2 serialises its metadata and QoS profiles with yaml-cpp; emitting the same layout
+(sequences indented under their key, ``~`` for null, ``""`` for empty strings, no trailing
+newline) makes our files read exactly like the ones ``ros2 bag record`` leaves behind.
+
+>>> print(dump({"a": 1, "b": ["x", {"c": None}], "d": ""}))
+a: 1
+b:
+  - x
+  - c: ~
+d: ""
+"""
+
+import json
+import re
+
+# Plain (unquoted) scalars yaml-cpp leaves alone; anything else is double-quoted.
+_PLAIN_STRING = re.compile(r"[A-Za-z_/][A-Za-z0-9_/.\-]*")
+_RESERVED_WORDS = {"true", "false", "yes", "no", "on", "off", "null", "~", "y", "n"}
+
+
+def dump(node) -> str:
+    """Serialise dicts, lists and scalars as yaml-cpp's ``YAML::Dump`` does."""
+    if _is_block(node):
+        return "\n".join(_block_lines(node, 0))
+    return _scalar(node)
+
+
+def _is_block(value) -> bool:
+    return isinstance(value, (dict, list)) and len(value) > 0
+
+
+def _scalar(value) -> str:
+    if value is None:
+        return "~"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, dict):
+        return "{}"
+    if isinstance(value, list):
+        return "[]"
+    if isinstance(value, str):
+        if _PLAIN_STRING.fullmatch(value) and value.lower() not in _RESERVED_WORDS:
+            return value
+        return json.dumps(value)
+    raise ValueError(f"cannot emit {type(value).__name__} {value!r} as YAML")
+
+
+def _block_lines(node, indent: int) -> list[str]:
+    pad = " " * indent
+    lines = []
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if _is_block(value):
+                lines.append(f"{pad}{key}:")
+                lines.extend(_block_lines(value, indent + 2))
+            else:
+                lines.append(f"{pad}{key}: {_scalar(value)}")
+    else:
+        for item in node:
+            if _is_block(item):
+                first, *rest = _block_lines(item, indent + 2)
+                lines.append(f"{pad}- {first.lstrip()}")
+                lines.extend(rest)
+            else:
+                lines.append(f"{pad}- {_scalar(item)}")
+    return lines

@@ -1,0 +1,134 @@
+"""numpy <-> message conversions: the one place that fixes the suite's conventions on the wire.
+
+- Poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]`` (quaternion (x, y, z, w), as geometry_msgs).
+- Twists are 6-vectors ``[vx, vy, vz, wx, wy, wz]``.
+- Joint vectors are ordered by an explicit list of joint names, never by message order.
+
+Every ``*_to_array`` validates what it reads and raises ``ValueError`` with the reason, so a node
+can log it and publish nothing.
+"""
+
+from collections.abc import Sequence
+
+import numpy as np
+from geometry_msgs.msg import Pose, PoseStamped, Twist, TwistStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ff_msgs.msg import Jacobian
+
+def _finite(name: str, values: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{name} contains NaN or Inf: {values.tolist()}")
+    return values
+
+
+def pose_to_array(pose: Pose | PoseStamped) -> np.ndarray:
+    """Pose (or PoseStamped) -> ``[x, y, z, qx, qy, qz, qw]``, rejecting NaN and Inf.
+
+    Whether the quaternion is unit is the kinematics core's to judge (ff_kinematics.conventions.as_pose).
+    """
+    pose = pose.pose if isinstance(pose, PoseStamped) else pose
+    p, o = pose.position, pose.orientation
+    return _finite("pose", np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w]))
+
+
+def array_to_pose(array: Sequence[float]) -> Pose:
+    x, y, z, qx, qy, qz, qw = (float(v) for v in array)
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = x, y, z
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
+    return pose
+
+
+def twist_to_array(twist: Twist | TwistStamped) -> np.ndarray:
+    """Twist (or TwistStamped) -> ``[vx, vy, vz, wx, wy, wz]``, rejecting NaN and Inf."""
+    twist = twist.twist if isinstance(twist, TwistStamped) else twist
+    linear, angular = twist.linear, twist.angular
+    return _finite("twist", np.array([linear.x, linear.y, linear.z, angular.x, angular.y, angular.z]))
+
+
+def array_to_twist(array: Sequence[float]) -> Twist:
+    vx, vy, vz, wx, wy, wz = (float(v) for v in array)
+    twist = Twist()
+    twist.linear.x, twist.linear.y, twist.linear.z = vx, vy, vz
+    twist.angular.x, twist.angular.y, twist.angular.z = wx, wy, wz
+    return twist
+
+
+def joint_positions_to_array(message: JointState, joint_names: Sequence[str]) -> np.ndarray:
+    """Positions of ``joint_names`` (in that order) from a JointState carrying exactly those joints."""
+    return joint_state_to_arrays(message, joint_names)[0]
+
+
+def joint_state_to_arrays(message: JointState, joint_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray | None]:
+    """(positions, velocities or None) of ``joint_names`` from a JointState, matched by name.
+
+    The message must name each joint exactly once and nothing else; positions must be finite;
+    velocities, when present, must have one finite entry per name.
+    """
+    names = list(message.name)
+    if len(message.position) != len(names):
+        raise ValueError(f"joint state has {len(names)} names but {len(message.position)} positions")
+    if len(set(names)) != len(names):
+        raise ValueError(f"joint state names a joint twice: {names}")
+    missing = [name for name in joint_names if name not in names]
+    unknown = [name for name in names if name not in joint_names]
+    if missing or unknown:
+        raise ValueError(f"joint state does not match the robot: missing {missing}, unknown {unknown}")
+    order = [names.index(name) for name in joint_names]
+    positions = _finite("joint positions", np.asarray(message.position, dtype=float)[order])
+    velocities = None
+    if len(message.velocity):
+        if len(message.velocity) != len(names):
+            raise ValueError(f"joint state has {len(names)} names but {len(message.velocity)} velocities")
+        velocities = _finite("joint velocities", np.asarray(message.velocity, dtype=float)[order])
+    return positions, velocities
+
+
+def float64_multi_array(values: Sequence[float], label: str = "") -> Float64MultiArray:
+    """A 1-D Float64MultiArray, the ros2_control velocity-controller command convention."""
+    message = Float64MultiArray()
+    message.data = [float(v) for v in values]
+    if label:
+        message.layout.dim = [MultiArrayDimension(label=label, size=len(message.data), stride=len(message.data))]
+    return message
+
+
+def float64_multi_array_to_array(message: Float64MultiArray, length: int) -> np.ndarray:
+    values = np.asarray(message.data, dtype=float)
+    if values.shape != (length,):
+        raise ValueError(f"expected {length} values, got {values.size}")
+    return _finite("command", values)
+
+
+def jacobian_to_msg(
+    jacobian: np.ndarray,
+    column_names: Sequence[str],
+    manipulability: float,
+    singular_values: Sequence[float],
+    point_frame: str = "ee",
+    header=None,
+) -> Jacobian:
+    """A (rows, n) Jacobian and the quantities the caller computed from it -> ff_msgs/Jacobian (row-major)."""
+    jacobian = np.asarray(jacobian, dtype=float)
+    rows, cols = jacobian.shape
+    if cols != len(column_names):
+        raise ValueError(f"Jacobian has {cols} columns but {len(column_names)} column names")
+    message = Jacobian()
+    if header is not None:
+        message.header = header
+    message.point_frame = point_frame
+    message.column_names = list(column_names)
+    message.rows, message.cols = rows, cols
+    message.data = jacobian.ravel().tolist()
+    message.manipulability = float(manipulability)
+    message.singular_values = [float(v) for v in singular_values]
+    return message
+
+
+def msg_to_jacobian(message: Jacobian) -> np.ndarray:
+    data = np.asarray(message.data, dtype=float)
+    if data.size != message.rows * message.cols:
+        raise ValueError(f"Jacobian data has {data.size} entries, expected {message.rows} x {message.cols}")
+    return data.reshape(message.rows, message.cols)

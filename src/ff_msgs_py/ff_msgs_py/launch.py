@@ -1,0 +1,269 @@
+"""`ff launch`: start a set of nodes as processes, forward their logs, stop them all together.
+
+PyPI has no ros2 launch, so this is the suite's own. A launch description is a YAML file::
+
+    arguments:                      # defaults, overridable with `ff launch FILE name:=value`
+      bag_dir: bags/run
+    processes:
+      - name: ff_sim                # node name (remapped with __node:=) and log prefix
+        package: ff_kinematics      # runs <prefix>/lib/<package>/<executable>, as `ros2 run` does
+        executable: sim_node
+        parameters: [$(find-pkg-share ff_kinematics)/config/sim.yaml]
+        ros_arguments: [-p, "publish_rate:=100.0"]
+        ready: "simulating"         # optional: wait for a log line matching this regex before going on
+      - name: recorder
+        command: [ff, record, -o, $(var bag_dir), --all]
+        required: false             # default true: when a required process exits, everything stops
+
+Substitutions: ``$(find-pkg-share PKG)``, ``$(env NAME)`` / ``$(env NAME default)``, ``$(var NAME)``.
+Shutdown (Ctrl-C, SIGTERM, ``--duration`` elapsed, or a required process ending): SIGINT to every
+process, SIGTERM after ``--grace`` seconds, SIGKILL after as long again, in reverse start order so
+that a recorder started first is the last to stop.
+"""
+
+import argparse
+import dataclasses
+import os
+import pathlib
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import yaml
+
+_SUBSTITUTION = re.compile(r"\$\((find-pkg-share|env|var)\s+([^)\s]+)(?:\s+([^)]*))?\)")
+
+
+class LaunchError(RuntimeError):
+    """A launch description that cannot be carried out (unknown package, bad substitution, ...)."""
+
+
+def substitute(text: str, variables: dict[str, str]) -> str:
+    """Expand ``$(find-pkg-share PKG)``, ``$(env NAME [default])`` and ``$(var NAME)`` in ``text``."""
+
+    def expand(match: re.Match) -> str:
+        kind, name, default = match.group(1), match.group(2), match.group(3)
+        if kind == "find-pkg-share":
+            return package_share(name)
+        if kind == "env":
+            if name in os.environ:
+                return os.environ[name]
+            if default is None:
+                raise LaunchError(f"$(env {name}): environment variable {name} is not set")
+            return default
+        if name not in variables:
+            raise LaunchError(f"$(var {name}): no argument {name!r} (known: {', '.join(variables) or 'none'})")
+        return variables[name]
+
+    return _SUBSTITUTION.sub(expand, text)
+
+
+def package_share(package: str) -> str:
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        return get_package_share_directory(package)
+    except PackageNotFoundError as error:
+        raise LaunchError(f"package {package!r} not found on AMENT_PREFIX_PATH; is install/setup.bash sourced?") from error
+
+
+def package_executable(package: str, executable: str) -> str:
+    """The path `ros2 run PACKAGE EXECUTABLE` would run: <prefix>/lib/<package>/<executable>."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError as error:
+        raise LaunchError(f"package {package!r} not found on AMENT_PREFIX_PATH; is install/setup.bash sourced?") from error
+    path = pathlib.Path(prefix, "lib", package, executable)
+    if not os.access(path, os.X_OK):
+        raise LaunchError(f"package {package!r} has no executable {executable!r} (looked for {path})")
+    return str(path)
+
+
+@dataclasses.dataclass
+class ProcessSpec:
+    """One process of a launch: a ROS node of a package, or any command."""
+
+    name: str
+    command: list[str]
+    required: bool = True
+    ready: str | None = None
+
+    @classmethod
+    def from_description(cls, entry: dict, variables: dict[str, str]) -> "ProcessSpec":
+        if "name" not in entry:
+            raise LaunchError(f"process entry without a name: {entry}")
+        name = str(entry["name"])
+        sub = lambda value: substitute(str(value), variables)  # noqa: E731
+        if "command" in entry:
+            command = [sub(part) for part in entry["command"]]
+            if not command:
+                raise LaunchError(f"process {name!r}: empty command")
+            resolved = shutil.which(command[0])
+            if resolved is None:
+                raise LaunchError(f"process {name!r}: command {command[0]!r} not found on PATH")
+            command[0] = resolved
+        elif "package" in entry and "executable" in entry:
+            command = [package_executable(sub(entry["package"]), sub(entry["executable"]))]
+            command += [sub(part) for part in entry.get("arguments", [])]
+            command += ["--ros-args", "-r", f"__node:={name}"]
+            parameters = entry.get("parameters", [])
+            for parameter_file in [parameters] if isinstance(parameters, str) else parameters:
+                path = sub(parameter_file)
+                if not os.path.isfile(path):
+                    raise LaunchError(f"process {name!r}: parameter file {path} does not exist")
+                command += ["--params-file", path]
+            command += [sub(part) for part in entry.get("ros_arguments", [])]
+        else:
+            raise LaunchError(f"process {name!r}: give either 'command' or 'package' and 'executable'")
+        return cls(name=name, command=command, required=bool(entry.get("required", True)), ready=entry.get("ready"))
+
+
+def load_description(path: str, overrides: dict[str, str]) -> list[ProcessSpec]:
+    with open(path) as stream:
+        description = yaml.safe_load(stream) or {}
+    variables = {key: str(value) for key, value in (description.get("arguments") or {}).items()}
+    unknown = set(overrides) - set(variables)
+    if unknown:
+        raise LaunchError(f"{path}: unknown arguments {sorted(unknown)}; declared: {sorted(variables)}")
+    variables.update(overrides)
+    processes = [ProcessSpec.from_description(entry, variables) for entry in description.get("processes", [])]
+    if not processes:
+        raise LaunchError(f"{path}: no processes")
+    names = [process.name for process in processes]
+    if len(set(names)) != len(names):
+        raise LaunchError(f"{path}: process names must be unique, got {names}")
+    return processes
+
+
+class Launcher:
+    """Runs processes, prefixes and forwards their output, and shuts them all down together."""
+
+    def __init__(self, processes: list[ProcessSpec], grace: float = 5.0, output=None, ready_timeout: float = 60.0):
+        self._specs = processes
+        self._grace = grace
+        self._ready_timeout = ready_timeout
+        self._output = output or sys.stdout
+        self._output_lock = threading.Lock()
+        self._running: list[tuple[ProcessSpec, subprocess.Popen, threading.Thread]] = []
+        self._stop = threading.Event()
+        self.exit_codes: dict[str, int] = {}
+        self.stop_reason = ""
+
+    def _forward(self, spec: ProcessSpec, process: subprocess.Popen, ready: threading.Event | None) -> None:
+        pattern = re.compile(spec.ready) if spec.ready else None
+        for line in process.stdout:
+            with self._output_lock:
+                self._output.write(f"[{spec.name}] {line}")
+                self._output.flush()
+            if pattern is not None and not ready.is_set() and pattern.search(line):
+                ready.set()
+        process.wait()
+        if spec.required and not self._stop.is_set():
+            self.stop_reason = f"required process {spec.name} exited with code {process.returncode}"
+            self._stop.set()
+
+    def _start(self, spec: ProcessSpec) -> None:
+        ready = threading.Event() if spec.ready else None
+        # A session of its own: a Ctrl-C in the terminal reaches only the launcher, which then
+        # stops the children in order instead of all of them racing each other.
+        process = subprocess.Popen(
+            spec.command,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+            start_new_session=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"},
+        )
+        thread = threading.Thread(target=self._forward, args=(spec, process, ready), daemon=True)
+        thread.start()
+        self._running.append((spec, process, thread))
+        if ready is not None:
+            deadline = time.monotonic() + self._ready_timeout
+            while not ready.wait(0.05):
+                if process.poll() is not None or self._stop.is_set() or time.monotonic() > deadline:
+                    raise LaunchError(f"process {spec.name} did not become ready (no line matching {spec.ready!r})")
+
+    def run(self, duration: float | None = None) -> int:
+        """Start every process, wait for ``duration`` seconds or a stop, shut down; return the exit code."""
+        previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+        is_main_thread = threading.current_thread() is threading.main_thread()
+
+        def request_stop(signum, _frame):
+            self.stop_reason = f"received {signal.Signals(signum).name}"
+            self._stop.set()
+
+        if is_main_thread:
+            for sig in previous:
+                signal.signal(sig, request_stop)
+        try:
+            for spec in self._specs:
+                if self._stop.is_set():
+                    break
+                self._start(spec)
+            if not self._stop.wait(duration):
+                self.stop_reason = f"duration of {duration} s elapsed"
+        except LaunchError as error:
+            self.stop_reason = str(error)
+            launch_failed = True
+            self._stop.set()
+        else:
+            launch_failed = False
+        finally:
+            self._shutdown()
+            if is_main_thread:
+                for sig, handler in previous.items():
+                    signal.signal(sig, handler)
+        failed = {name: code for name, code in self.exit_codes.items() if code not in (0, -signal.SIGINT)}
+        with self._output_lock:
+            self._output.write(f"[ff launch] stopped: {self.stop_reason}; exit codes {self.exit_codes}\n")
+        return 1 if failed or launch_failed else 0
+
+    def _shutdown(self) -> None:
+        self._stop.set()
+        for spec, process, thread in reversed(self._running):
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+                if process.poll() is not None:
+                    break
+                process.send_signal(sig)
+                try:
+                    process.wait(self._grace)
+                except subprocess.TimeoutExpired:
+                    continue
+            thread.join()
+            self.exit_codes[spec.name] = process.returncode
+
+
+def _parse_overrides(pairs: list[str]) -> dict[str, str]:
+    overrides = {}
+    for pair in pairs:
+        name, separator, value = pair.partition(":=")
+        if not separator or not name:
+            raise LaunchError(f"argument {pair!r} is not of the form name:=value")
+        overrides[name] = value
+    return overrides
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        processes = load_description(args.file, _parse_overrides(args.arguments))
+    except (LaunchError, OSError, yaml.YAMLError) as error:
+        print(f"ff launch: {error}", file=sys.stderr)
+        return 2
+    return Launcher(processes, grace=args.grace).run(args.duration)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("launch", help="start a set of nodes from a YAML launch description")
+    parser.add_argument("file", help="launch description (YAML)")
+    parser.add_argument("arguments", nargs="*", metavar="name:=value", help="override a declared argument")
+    parser.add_argument("--duration", type=float, default=None, help="stop everything after this many seconds")
+    parser.add_argument("--grace", type=float, default=5.0, help="seconds between SIGINT, SIGTERM and SIGKILL")
+    parser.set_defaults(func=_run)

@@ -1,0 +1,1 @@
+"""Optimal initial configuration of a free-floating chaser (paper section 5)."""

@@ -1,0 +1,1 @@
+"""Tele-operation of a free-floating manipulator: Twist commands to joint rates."""

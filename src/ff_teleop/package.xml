@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ff_teleop</name>
+  <version>0.1.0</version>
+  <description>Tele-operation of a free-floating manipulator: Twist commands to joint rates by the pseudo-inverse with null-space objectives, limits and closed-loop correction.</description>
+  <maintainer email="ff-dev@example.com">ff developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ff_kinematics</exec_depend>
+  <exec_depend>ff_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,12 @@
+"""Test-session isolation: every run gets its own DDS domain, discovery stays on localhost.
+
+Set before any test imports rclpy, and inherited by every node process a test starts, so two
+test runs on one machine (or a test run beside `make demo`) never exchange messages.
+"""
+
+import os
+import random
+
+if "ROS_DOMAIN_ID" not in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 200))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -1,0 +1,139 @@
+"""kinematics_node across processes: the Jacobian it publishes is the library's, and bad input yields nothing."""
+
+import math
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from ff_kinematics import FreeFloatingRobot
+from ff_msgs.msg import Jacobian
+from ff_msgs_py.convert import array_to_pose, msg_to_jacobian
+
+ROBOT = FreeFloatingRobot.reference("tecsas")
+JACOBIAN_TOPIC = "/ff_kinematics/generalized_jacobian"
+
+
+@pytest.fixture(scope="module")
+def kinematics_process():
+    process = NodeProcess.ros_node("ff_kinematics", "kinematics_node", "-p", "point:=[0.0, 0.0, 0.05]")
+    process.wait_for_line("serving J\\*")
+    yield process
+    assert process.stop() == 0, "".join(process.lines)
+
+
+@pytest.fixture(scope="module")
+def bench(kinematics_process):
+    rclpy.init()
+    node = rclpy.create_node("kinematics_node_test")
+    received: list[Jacobian] = []
+    manipulabilities: list[float] = []
+    node.create_subscription(Jacobian, JACOBIAN_TOPIC, received.append, 50)
+    node.create_subscription(Float64, "/ff_kinematics/manipulability", lambda m: manipulabilities.append(m.data), 50)
+    joint_pub = node.create_publisher(JointState, "joint_states", 50)
+    pose_pub = node.create_publisher(PoseStamped, "base_pose", 50)
+    wait_for_subscribers(node, joint_pub)
+    wait_for_subscribers(node, pose_pub)
+    wait_for_publishers(node, JACOBIAN_TOPIC)
+    yield node, joint_pub, pose_pub, received, manipulabilities
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def pose_message(pose, frame="world") -> PoseStamped:
+    message = PoseStamped(pose=array_to_pose(pose))
+    message.header.frame_id = frame
+    return message
+
+
+def joint_message(names, positions, sec: int) -> JointState:
+    message = JointState(name=list(names), position=[float(p) for p in positions])
+    message.header.stamp.sec = sec
+    return message
+
+
+def random_state(rng):
+    q = rng.uniform(np.maximum(ROBOT.lower, -2.5), np.minimum(ROBOT.upper, 2.5))
+    quaternion = rng.normal(size=4)
+    base_pose = np.concatenate([rng.normal(size=3), quaternion / np.linalg.norm(quaternion)])
+    return q, base_pose
+
+
+def test_published_jacobian_is_the_library_jacobian(bench):
+    node, joint_pub, pose_pub, received, manipulabilities = bench
+    rng = np.random.default_rng(7)
+    for sec in range(1, 4):
+        q, base_pose = random_state(rng)
+        # Joint names in reverse order: the node must match by name, not position.
+        order = np.arange(ROBOT.n)[::-1]
+        count = len(received)
+        pose_pub.publish(pose_message(base_pose))
+        joint_pub.publish(joint_message(np.array(ROBOT.joint_names)[order], q[order], sec))
+        spin_until(node, lambda count=count: len(received) > count, what="a Jacobian")
+        message = received[-1]
+        assert message.header.stamp.sec == sec
+        assert message.header.frame_id == "world" and message.point_frame == "ee"
+        assert list(message.column_names) == list(ROBOT.joint_names)
+        expected = ROBOT.generalized_jacobian(q, base_pose, point=np.array([0.0, 0.0, 0.05]))
+        np.testing.assert_allclose(msg_to_jacobian(message), expected, atol=1e-12)
+        # Manipulability (5) recomputed by the determinant formula, not the node's singular values.
+        expected_m = math.sqrt(np.linalg.det(expected @ expected.T))
+        assert message.manipulability == pytest.approx(expected_m, rel=1e-9)
+        np.testing.assert_allclose(message.singular_values, np.linalg.svd(expected, compute_uv=False), rtol=1e-9)
+        spin_until(node, lambda: len(manipulabilities) >= len(received), what="manipulability")
+        assert manipulabilities[-1] == pytest.approx(expected_m, rel=1e-9)
+
+
+BAD_JOINT_STATES = {
+    "missing": lambda names, q: (names[:-1], q[:-1], None, "missing \\['joint7'\\]"),
+    "extra": lambda names, q: ([*names, "gripper"], [*q, 0.0], None, "unknown \\['gripper'\\]"),
+    "unknown": lambda names, q: ([*names[:-1], "elbow"], q, None, "unknown \\['elbow'\\]"),
+    "nan": lambda names, q: (names, [*q[:-1], math.nan], None, "NaN"),
+    "length": lambda names, q: (names, q[:-1], None, "7 names but 6 positions"),
+    "velocity_length": lambda names, q: (names, q, [0.0, 0.0], "7 names but 2 velocities"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_JOINT_STATES))
+def test_bad_joint_state_is_logged_and_yields_nothing(bench, kinematics_process, case):
+    node, joint_pub, pose_pub, received, _ = bench
+    q, base_pose = random_state(np.random.default_rng(3))
+    names, positions, velocities, reason = BAD_JOINT_STATES[case](list(ROBOT.joint_names), list(q))
+    pose_pub.publish(pose_message(base_pose))
+    bad = joint_message(names, positions, sec=100)
+    if velocities is not None:
+        bad.velocity = velocities
+    count = len(received)
+    joint_pub.publish(bad)
+    kinematics_process.wait_for_line(f"joint_states rejected: .*{reason}")
+    # A good message published after the bad one: its Jacobian is the next output, so none came from the bad one.
+    joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=101))
+    spin_until(node, lambda: len(received) > count, what="the Jacobian of the good joint state")
+    assert [m.header.stamp.sec for m in received[count:]] == [101]
+
+
+@pytest.mark.parametrize(
+    "case, pose, frame, reason",
+    [
+        ("non_unit", [0, 0, 0, 0.0, 0.0, 0.0, 2.0], "world", "must be unit within"),
+        ("nan", [0, 0, math.nan, 0.0, 0.0, 0.0, 1.0], "world", "NaN"),
+        ("frame", [0, 0, 0, 0.0, 0.0, 0.0, 1.0], "odom", "frame 'odom'"),
+    ],
+)
+def test_bad_base_pose_is_logged_and_yields_nothing(bench, kinematics_process, case, pose, frame, reason):
+    node, joint_pub, pose_pub, received, _ = bench
+    q, good_pose = random_state(np.random.default_rng(5))
+    count = len(received)
+    pose_pub.publish(pose_message(pose, frame))
+    joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=200))
+    kinematics_process.wait_for_line(f"base_pose rejected: .*{reason}")
+    kinematics_process.wait_for_line("joint_states ignored: no valid base_pose")
+    pose_pub.publish(pose_message(good_pose))
+    joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=201))
+    spin_until(node, lambda: len(received) > count, what="the Jacobian after a good base pose")
+    assert [m.header.stamp.sec for m in received[count:]] == [201]
+    np.testing.assert_allclose(msg_to_jacobian(received[-1]), ROBOT.generalized_jacobian(q, good_pose, point=np.array([0, 0, 0.05])), atol=1e-12)

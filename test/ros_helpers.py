@@ -67,12 +67,18 @@ class NodeProcess:
             try:
                 line = self._new_lines.get(timeout=min(0.1, max(deadline - time.monotonic(), 0.001)))
             except queue.Empty:
-                if self.process.poll() is not None and self._new_lines.empty() and not self._reader.is_alive():
+                if (
+                    self.process.poll() is not None
+                    and self._new_lines.empty()
+                    and not self._reader.is_alive()
+                ):
                     break
                 continue
             if regex.search(line):
                 return line
-        raise AssertionError(f"no line matching {pattern!r} within {timeout} s; output:\n{''.join(self.lines)}")
+        raise AssertionError(
+            f"no line matching {pattern!r} within {timeout} s; output:\n{''.join(self.lines)}"
+        )
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         if self.process.poll() is None:
@@ -106,7 +112,12 @@ def spin_until(node, predicate, timeout: float = 20.0, what: str = "condition") 
 
 
 def wait_for_subscribers(node, publisher, count: int = 1, timeout: float = 20.0) -> None:
-    spin_until(node, lambda: publisher.get_subscription_count() >= count, timeout, f"subscribers of {publisher.topic_name}")
+    spin_until(
+        node,
+        lambda: publisher.get_subscription_count() >= count,
+        timeout,
+        f"subscribers of {publisher.topic_name}",
+    )
 
 
 def wait_for_publishers(node, topic: str, count: int = 1, timeout: float = 20.0) -> None:

@@ -33,7 +33,9 @@ def bench(kinematics_process):
     received: list[Jacobian] = []
     manipulabilities: list[float] = []
     node.create_subscription(Jacobian, JACOBIAN_TOPIC, received.append, 50)
-    node.create_subscription(Float64, "/ff_kinematics/manipulability", lambda m: manipulabilities.append(m.data), 50)
+    node.create_subscription(
+        Float64, "/ff_kinematics/manipulability", lambda m: manipulabilities.append(m.data), 50
+    )
     joint_pub = node.create_publisher(JointState, "joint_states", 50)
     pose_pub = node.create_publisher(PoseStamped, "base_pose", 50)
     wait_for_subscribers(node, joint_pub)
@@ -83,7 +85,9 @@ def test_published_jacobian_is_the_library_jacobian(bench):
         # Manipulability (5) recomputed by the determinant formula, not the node's singular values.
         expected_m = math.sqrt(np.linalg.det(expected @ expected.T))
         assert message.manipulability == pytest.approx(expected_m, rel=1e-9)
-        np.testing.assert_allclose(message.singular_values, np.linalg.svd(expected, compute_uv=False), rtol=1e-9)
+        np.testing.assert_allclose(
+            message.singular_values, np.linalg.svd(expected, compute_uv=False), rtol=1e-9
+        )
         spin_until(node, lambda: len(manipulabilities) >= len(received), what="manipulability")
         assert manipulabilities[-1] == pytest.approx(expected_m, rel=1e-9)
 
@@ -136,4 +140,8 @@ def test_bad_base_pose_is_logged_and_yields_nothing(bench, kinematics_process, c
     joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=201))
     spin_until(node, lambda: len(received) > count, what="the Jacobian after a good base pose")
     assert [m.header.stamp.sec for m in received[count:]] == [201]
-    np.testing.assert_allclose(msg_to_jacobian(received[-1]), ROBOT.generalized_jacobian(q, good_pose, point=np.array([0, 0, 0.05])), atol=1e-12)
+    np.testing.assert_allclose(
+        msg_to_jacobian(received[-1]),
+        ROBOT.generalized_jacobian(q, good_pose, point=np.array([0, 0, 0.05])),
+        atol=1e-12,
+    )

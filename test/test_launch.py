@@ -79,7 +79,10 @@ def test_arguments_and_substitutions(tmp_path, monkeypatch):
     (process,) = load_description(description, {"word": "given"})
     assert process.command[-1] == "print('given hello fallback')"
     share = load_description(
-        write_description(tmp_path, "processes:\n  - name: x\n    command: [echo, $(find-pkg-share ff_kinematics)]\n"), {}
+        write_description(
+            tmp_path, "processes:\n  - name: x\n    command: [echo, $(find-pkg-share ff_kinematics)]\n"
+        ),
+        {},
     )[0].command[-1]
     assert share.endswith("share/ff_kinematics")
 
@@ -89,9 +92,17 @@ def test_arguments_and_substitutions(tmp_path, monkeypatch):
     [
         ("processes: []\n", {}, "no processes"),
         ("processes:\n  - name: a\n    package: no_such_package\n    executable: x\n", {}, "not found"),
-        ("processes:\n  - name: a\n    package: ff_kinematics\n    executable: no_such_node\n", {}, "no executable"),
+        (
+            "processes:\n  - name: a\n    package: ff_kinematics\n    executable: no_such_node\n",
+            {},
+            "no executable",
+        ),
         ("processes:\n  - name: a\n    command: [echo, $(var nope)]\n", {}, "no argument 'nope'"),
-        ("arguments: {a: 1}\nprocesses:\n  - name: a\n    command: [echo]\n", {"b": "2"}, "unknown arguments"),
+        (
+            "arguments: {a: 1}\nprocesses:\n  - name: a\n    command: [echo]\n",
+            {"b": "2"},
+            "unknown arguments",
+        ),
         ("processes:\n  - name: a\n    command: [echo]\n  - name: a\n    command: [echo]\n", {}, "unique"),
         ("processes:\n  - name: a\n    command: [no-such-command-ff]\n", {}, "not found on PATH"),
     ],

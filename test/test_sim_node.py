@@ -57,12 +57,17 @@ def sim():
 
 def states_by_stamp(samples):
     """Joint state, base pose and base twist of the same instants (the node stamps all of a step alike)."""
+
     def key(message):
         return (message.header.stamp.sec, message.header.stamp.nanosec)
 
     poses = {key(m): m for m in samples["base_pose"]}
     twists = {key(m): m for m in samples["base_twist"]}
-    return [(j, poses[key(j)], twists[key(j)]) for j in samples["joint_states"] if key(j) in poses and key(j) in twists]
+    return [
+        (j, poses[key(j)], twists[key(j)])
+        for j in samples["joint_states"]
+        if key(j) in poses and key(j) in twists
+    ]
 
 
 def call(node, client, request):
@@ -73,7 +78,9 @@ def call(node, client, request):
 
 def test_commanded_motion_keeps_momentum_zero_and_com_fixed(sim):
     node, _, samples, command_pub, reset = sim
-    assert call(node, reset, ResetSimulation.Request(joint_positions=Q0, base_pose=[0, 0, 0, 0, 0, 0, 1.0])).success
+    assert call(
+        node, reset, ResetSimulation.Request(joint_positions=Q0, base_pose=[0, 0, 0, 0, 0, 0, 1.0])
+    ).success
     command = np.array([0.05, -0.04, 0.06, 0.03, -0.05, 0.04, 0.06])  # rad/s, within the 5 deg/s limits
     for values in samples.values():
         values.clear()
@@ -121,7 +128,9 @@ def test_target_spins_at_its_rate_about_its_axis(sim):
 def test_stale_command_stops_the_joints(sim):
     node, _, samples, command_pub, _ = sim
     command_pub.publish(float64_multi_array([0.02] * ROBOT.n))
-    spin_until(node, lambda: samples["joint_states"] and np.any(samples["joint_states"][-1].velocity), what="motion")
+    spin_until(
+        node, lambda: samples["joint_states"] and np.any(samples["joint_states"][-1].velocity), what="motion"
+    )
     samples["joint_states"].clear()
     # No further command: within command_timeout (0.3 s = 30 steps) of simulated time the joints stop.
     spin_until(node, lambda: len(samples["joint_states"]) >= 60, what="60 joint states")
@@ -155,7 +164,9 @@ def test_bad_command_is_logged_and_ignored(sim, command, reason):
 )
 def test_malformed_reset_is_refused_and_changes_nothing(sim, request_fields, reason):
     node, _, samples, _, reset = sim
-    assert call(node, reset, ResetSimulation.Request(joint_positions=Q0, base_pose=[0, 0, 0, 0, 0, 0, 1.0])).success
+    assert call(
+        node, reset, ResetSimulation.Request(joint_positions=Q0, base_pose=[0, 0, 0, 0, 0, 0, 1.0])
+    ).success
     response = call(node, reset, ResetSimulation.Request(**request_fields))
     assert not response.success and reason in response.message
     samples["joint_states"].clear()
@@ -167,10 +178,16 @@ def test_reset_sets_the_state(sim):
     node, _, samples, _, reset = sim
     q = [0.1, -0.2, 0.3, 1.0, 0.2, -0.4, 0.5]
     pose = [1.0, 2.0, 3.0, 0.0, 0.0, math.sin(0.2), math.cos(0.2)]
-    response = call(node, reset, ResetSimulation.Request(joint_positions=q, base_pose=pose, target_pose=[3, 0, 0, 0, 0, 0, 1.0]))
+    response = call(
+        node,
+        reset,
+        ResetSimulation.Request(joint_positions=q, base_pose=pose, target_pose=[3, 0, 0, 0, 0, 0, 1.0]),
+    )
     assert response.success, response.message
     samples["joint_states"].clear()
     samples["base_pose"].clear()
-    spin_until(node, lambda: len(samples["joint_states"]) >= 1 and len(samples["base_pose"]) >= 1, what="state")
+    spin_until(
+        node, lambda: len(samples["joint_states"]) >= 1 and len(samples["base_pose"]) >= 1, what="state"
+    )
     np.testing.assert_allclose(samples["joint_states"][0].position, q, atol=1e-9)
     np.testing.assert_allclose(pose_to_array(samples["base_pose"][0]), pose, atol=1e-9)

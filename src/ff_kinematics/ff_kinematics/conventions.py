@@ -32,7 +32,7 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
         raise ValueError(f"{name} must have shape ({size},), got {array.shape}")
     if not np.isfinite(array).all():
         bad = np.flatnonzero(~np.isfinite(array)).tolist()
-        raise ValueError(f"{name} must be finite; entries {bad} are {array[bad].tolist()}")
+        raise ValueError(f"{name} must be finite (no NaN or inf); entries {bad} are {array[bad].tolist()}")
     return array
 
 
@@ -82,9 +82,9 @@ def quaternion_norm(name: str, quaternion: np.ndarray) -> float:
     return norm
 
 
-def pose_to_se3(pose: np.ndarray) -> pin.SE3:
-    """SE3 of an already validated pose 7-vector."""
-    return pin.XYZQUATToSE3(pose)
+def pose_to_se3(pose, name: str = "pose") -> pin.SE3:
+    """SE3 of a pose 7-vector (validated, quaternion normalised)."""
+    return pin.XYZQUATToSE3(as_pose(name, pose))
 
 
 def se3_to_pose(placement: pin.SE3) -> np.ndarray:
@@ -99,7 +99,7 @@ def skew(vector: np.ndarray) -> np.ndarray:
 
 
 def check_rigid_body_inertia(name: str, mass: float, inertia: np.ndarray) -> None:
-    """ValueError unless mass > 0 and the 3×3 inertia is symmetric with moments obeying the triangle inequality."""
+    """ValueError unless mass > 0 and the 3×3 inertia is symmetric with triangle-inequality moments."""
     if not mass > 0.0:
         raise ValueError(f"{name} mass must be positive, got {mass}")
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-9 * max(1.0, np.abs(inertia).max())):

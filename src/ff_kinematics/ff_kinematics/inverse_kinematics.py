@@ -8,7 +8,9 @@ import numpy as np
 def _as_wide_jacobian(jacobian) -> np.ndarray:
     jacobian = np.asarray(jacobian, dtype=float)
     if jacobian.ndim != 2 or jacobian.shape[0] > jacobian.shape[1]:
-        raise ValueError(f"jacobian must be a 2-D array with no more rows than columns, got shape {jacobian.shape}")
+        raise ValueError(
+            f"jacobian must be a 2-D array with no more rows than columns, got shape {jacobian.shape}"
+        )
     return jacobian
 
 

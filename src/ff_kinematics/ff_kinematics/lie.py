@@ -17,22 +17,24 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Tableau:
-    """Explicit Butcher tableau: stage rows a_ij, weights b_i, nodes c_i, and dexp^-1 terms kept."""
+    """Explicit Butcher tableau (strictly lower ``matrix`` a_ij, ``weights`` b_i), dexp^-1 terms kept."""
 
-    rows: tuple[tuple[float, ...], ...]
-    weights: tuple[float, ...]
+    matrix: np.ndarray
+    weights: np.ndarray
     brackets: int
 
     @property
-    def nodes(self) -> tuple[float, ...]:
-        return tuple(sum(row) for row in self.rows)
+    def nodes(self) -> np.ndarray:
+        return self.matrix.sum(axis=1)
 
 
 TABLEAUS = {
-    "euler": Tableau(rows=((),), weights=(1.0,), brackets=0),
-    "midpoint": Tableau(rows=((), (0.5,)), weights=(0.0, 1.0), brackets=0),
+    "euler": Tableau(matrix=np.zeros((1, 1)), weights=np.array([1.0]), brackets=0),
+    "midpoint": Tableau(matrix=np.array([[0.0, 0.0], [0.5, 0.0]]), weights=np.array([0.0, 1.0]), brackets=0),
     "rk4": Tableau(
-        rows=((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), weights=(1 / 6, 1 / 3, 1 / 3, 1 / 6), brackets=2
+        matrix=np.array([[0, 0, 0, 0], [0.5, 0, 0, 0], [0, 0.5, 0, 0], [0, 0, 1.0, 0]]),
+        weights=np.array([1, 2, 2, 1]) / 6.0,
+        brackets=2,
     ),
 }
 
@@ -57,21 +59,19 @@ def rkmk_step(
     ``field(theta, x, node)`` gives the body velocity and dx/dt at the stage point g0 exp(theta), x, at
     time t0 + node * dt.
     """
-    corrected: list[np.ndarray] = []
-    slopes: list[np.ndarray] = []
-    for row, node in zip(scheme.rows, scheme.nodes, strict=True):
-        theta = np.zeros(algebra_size)
-        x = x0.copy()
-        for coefficient, velocity, slope in zip(row, corrected, slopes, strict=False):
-            if coefficient:
-                theta += (dt * coefficient) * velocity
-                x += (dt * coefficient) * slope
-        velocity, slope = field(theta, x, node)
-        corrected.append(_dexp_inverse(bracket, theta, velocity, scheme.brackets))
-        slopes.append(slope)
-    theta = dt * sum(weight * velocity for weight, velocity in zip(scheme.weights, corrected, strict=True))
-    x1 = x0 + dt * sum(weight * slope for weight, slope in zip(scheme.weights, slopes, strict=True))
-    return theta, x1
+    stages = scheme.weights.size
+    velocities = np.empty((stages, algebra_size))  # dexp^-1-corrected body velocities
+    slopes = np.empty((stages, x0.size))
+    theta, x = np.zeros(algebra_size), x0
+    for stage, node in enumerate(scheme.nodes.tolist()):
+        if stage:
+            row = dt * scheme.matrix[stage, :stage]
+            theta = row @ velocities[:stage]
+            x = x0 + row @ slopes[:stage]
+        velocity, slopes[stage] = field(theta, x, node)
+        velocities[stage] = _dexp_inverse(bracket, theta, velocity, scheme.brackets) if stage else velocity
+    weights = dt * scheme.weights
+    return weights @ velocities, x0 + weights @ slopes
 
 
 def _dexp_inverse(bracket: Bracket, theta: np.ndarray, velocity: np.ndarray, terms: int) -> np.ndarray:
@@ -79,10 +79,9 @@ def _dexp_inverse(bracket: Bracket, theta: np.ndarray, velocity: np.ndarray, ter
     if terms == 0:
         return velocity
     once = bracket(theta, velocity)
-    result = velocity + 0.5 * once
-    if terms >= 2:
-        result += bracket(theta, once) / 12.0
-    return result
+    if terms == 1:
+        return velocity + 0.5 * once
+    return velocity + 0.5 * once + bracket(theta, once) / 12.0
 
 
 def so3_bracket(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The free-floating robot: a spacecraft base (free-flyer root) carrying an arm and optionally reaction wheels.
+"""The free-floating robot: a spacecraft base (free-flyer root) with an arm and optionally reaction wheels.
 
 Everything kinematic is Pinocchio's (URDF parsing, the free-flyer root, frames, Jacobians, the centroidal
 momentum matrix A_g and its derivative); what is ours is the momentum constraint of the paper's eq. (8),
@@ -21,10 +21,10 @@ import numpy as np
 import pinocchio as pin
 
 from ff_kinematics.conventions import QUATERNION_TOLERANCE, as_pose, as_vector, se3_to_pose, skew
+from ff_kinematics.fast_linalg import solve
 
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 REFERENCE_ROBOTS = ("tecsas", "tecsas_rw")
-_MAGNITUDE_LIMIT = 1e150
 _LEVI_CIVITA = np.zeros((3, 3, 3))
 _LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
 _LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
@@ -64,7 +64,9 @@ class FreeFloatingRobot:
         other must be a continuous joint directly on the base (a reaction wheel).
         """
         if model.njoints < 3 or model.joints[1].shortname() != "JointModelFreeFlyer":
-            raise ValueError("model must have a free-flyer joint 1 (the base) and at least one actuated joint")
+            raise ValueError(
+                "model must have a free-flyer joint 1 (the base) and at least one actuated joint"
+            )
         if not model.existFrame(ee_frame):
             raise ValueError(f"model has no frame {ee_frame!r}; frames: {[f.name for f in model.frames]}")
         self.model = model
@@ -95,8 +97,8 @@ class FreeFloatingRobot:
         self.arm_joint_names = self.joint_names[: len(arm)]
         self.wheel_joint_names = self.joint_names[len(arm) :]
         self.n = len(order)
-        self._last_joint = last_joint
-        self._arm_joint_ids = tuple(arm)
+        self.last_joint_id = last_joint
+        """Pinocchio joint id of the last arm joint (its body is the last link, carrying ``ee``)."""
 
         # Column k of J* is Pinocchio velocity index _columns[k]; a slice when the orders agree (no copy).
         velocity_index = [model.idx_vs[j] for j in order]
@@ -168,37 +170,42 @@ class FreeFloatingRobot:
         return (FreeFloatingRobot, (self.model, self.ee_frame, self.collision_model, self.name))
 
     def __repr__(self) -> str:
-        return f"FreeFloatingRobot({self.name!r}, joints={list(self.joint_names)}, mass={self.total_mass:g} kg)"
+        return (
+            f"FreeFloatingRobot({self.name!r}, joints={list(self.joint_names)}, mass={self.total_mass:g} kg)"
+        )
 
     # --------------------------------------------------------------------------------- configurations
     def _configuration(self, q, base_pose) -> np.ndarray:
-        """Validated Pinocchio configuration in the scratch buffer (hot path: a few numpy calls)."""
+        """Validated Pinocchio configuration in the scratch buffer.
+
+        On the hot path (thousands of calls per second), so written for few numpy calls: everything is
+        checked as Python floats, finiteness by one sum (NaN and inf propagate into it).
+        """
         q = np.asarray(q, dtype=float)
         base_pose = np.asarray(base_pose, dtype=float)
         if q.shape != (self.n,) or base_pose.shape != (7,):
             self._reject(q, base_pose)
+        x, y, z, qx, qy, qz, qw = base_pose.tolist()
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        if not (
+            math.isfinite(x + y + z + norm + sum(q.tolist())) and abs(norm - 1.0) <= QUATERNION_TOLERANCE
+        ):
+            self._reject(q, base_pose)
         qf = self._qf
-        qf[:7] = base_pose
+        qf[:7] = (x, y, z, qx / norm, qy / norm, qz / norm, qw / norm)
         if self._q_slice is not None:
             qf[self._q_slice] = q
         else:
-            if not math.isfinite(q @ q):
-                self._reject(q, base_pose)
             qf[self._bounded_q] = q[self._bounded_columns]
             angles = q[self._unbounded_columns]
             qf[self._cos_q] = np.cos(angles)
             qf[self._sin_q] = np.sin(angles)
-        quaternion = qf[3:7]
-        norm = math.sqrt(quaternion @ quaternion)
-        if not (math.isfinite(qf @ qf) and abs(norm - 1.0) <= QUATERNION_TOLERANCE):
-            self._reject(q, base_pose)
-        quaternion /= norm
         return qf
 
     def _reject(self, q, base_pose):
         as_vector("q", q, self.n)
         as_pose("base_pose", base_pose)
-        raise ValueError(f"q and base_pose entries must be below {_MAGNITUDE_LIMIT:g} in magnitude")
+        raise ValueError("q and base_pose entries are too large to be meaningful (their sum overflows)")
 
     def full_configuration(self, q, base_pose) -> np.ndarray:
         """Pinocchio configuration vector (nq,) of ``(q, base_pose)`` (continuous joints as cos, sin)."""
@@ -226,7 +233,9 @@ class FreeFloatingRobot:
         model, data = self.model, self._data
         qf = self._configuration(q, base_pose)
         pin.computeCentroidalMap(model, data, qf)
-        jacobian = self._momentum_conserving(pin.getFrameJacobian(model, data, self._ee_id, LOCAL_WORLD_ALIGNED))
+        jacobian = self._momentum_conserving(
+            pin.getFrameJacobian(model, data, self._ee_id, LOCAL_WORLD_ALIGNED)
+        )
         if point is not None:
             self._shift_to_point(jacobian, point)
         return jacobian
@@ -234,7 +243,7 @@ class FreeFloatingRobot:
     def _momentum_conserving(self, body_jacobian: np.ndarray) -> np.ndarray:
         """J_q - J_b A_b^-1 A_q of a body Jacobian (6, nv) after computeCentroidalMap."""
         centroidal = self._data.Ag
-        base_reaction = np.linalg.solve(centroidal[:, :6], centroidal[:, self._columns])
+        base_reaction = solve(centroidal[:, :6], centroidal[:, self._columns])
         return body_jacobian[:, self._columns] - body_jacobian[:, :6] @ base_reaction
 
     def _shift_to_point(self, twist_rows: np.ndarray, point) -> np.ndarray:
@@ -254,7 +263,7 @@ class FreeFloatingRobot:
         model, data = self.model, self._data
         qf = self._configuration(q, base_pose)
         pin.computeCentroidalMap(model, data, qf)
-        base_velocity = np.linalg.solve(data.Ag[:, :6], momentum)
+        base_velocity = solve(data.Ag[:, :6], momentum)
         twist = pin.getFrameJacobian(model, data, self._ee_id, LOCAL_WORLD_ALIGNED)[:, :6] @ base_velocity
         if point is not None:
             self._shift_to_point(twist, point)
@@ -270,7 +279,7 @@ class FreeFloatingRobot:
         qf = self._configuration(q, base_pose)
         pin.computeCentroidalMap(model, data, qf)
         centroidal = data.Ag
-        local = -np.linalg.solve(centroidal[:, :6], centroidal[:, self._columns])
+        local = -solve(centroidal[:, :6], centroidal[:, self._columns])
         return self._to_world_axes(local)
 
     def _to_world_axes(self, local_twist_rows: np.ndarray) -> np.ndarray:
@@ -295,7 +304,7 @@ class FreeFloatingRobot:
         rhs = -(centroidal[:, self._columns] @ qdot)
         if momentum is not None:
             rhs += momentum
-        return np.linalg.solve(centroidal[:, :6], rhs)
+        return solve(centroidal[:, :6], rhs)
 
     def momentum_constraint(self, q, base_pose) -> tuple[np.ndarray, np.ndarray]:
         """The matrices F (6, 6) and G (6, n) of eqs. (8)-(9): F v_B + G qdot = h (h = 0 gives (8)).
@@ -323,8 +332,10 @@ class FreeFloatingRobot:
 
         J* = J_q - J_b A_b^-1 A_q, so dJ*/dq_k = D_q - D_b A_b^-1 A_q with D = dJ - J_b A_b^-1 dA. With the
         base at rest and a unit rate on joint k, Pinocchio's time variations are exactly dJ/dq_k
-        (getFrameJacobianTimeVariation) and dA_g/dq_k (dccrba; note computeCentroidalMapTimeVariation's
-        dA_g only satisfies dA_g v = d(A_g v)/dt and is not the matrix derivative).
+        (getFrameJacobianTimeVariation) and dA_g/dq_k (dccrba). computeCentroidalMapTimeVariation's dA_g
+        is not that matrix (it only satisfies dA_g v = d(A_g v)/dt); its error is a multiple of A_g's linear
+        rows, which vanish on the momentum-conserving directions, so J*'s derivative would come out the
+        same, but the matrix derivative is the one to rely on.
         """
         model, data = self.model, self._data
         qf = self._configuration(q, base_pose)
@@ -336,11 +347,13 @@ class FreeFloatingRobot:
             pin.dccrba(model, data, qf, velocity)
             velocity[column] = 0.0
             centroidal_rates[k] = data.dAg
-            jacobian_rates[k] = pin.getFrameJacobianTimeVariation(model, data, self._ee_id, LOCAL_WORLD_ALIGNED)
+            jacobian_rates[k] = pin.getFrameJacobianTimeVariation(
+                model, data, self._ee_id, LOCAL_WORLD_ALIGNED
+            )
         body_jacobian = pin.getFrameJacobian(model, data, self._ee_id, LOCAL_WORLD_ALIGNED)
         centroidal = data.Ag
-        base_reaction = np.linalg.solve(centroidal[:, :6], centroidal[:, self._columns])
-        jb_inverse_ab = np.linalg.solve(centroidal[:, :6].T, body_jacobian[:, :6].T).T
+        base_reaction = solve(centroidal[:, :6], centroidal[:, self._columns])
+        jb_inverse_ab = solve(centroidal[:, :6].T, body_jacobian[:, :6].T).T
         jacobian = body_jacobian[:, self._columns] - body_jacobian[:, :6] @ base_reaction
         rates = jacobian_rates - jb_inverse_ab @ centroidal_rates
         derivative = rates[:, :, self._columns] - rates[:, :, :6] @ base_reaction

@@ -13,7 +13,6 @@ import pinocchio as pin
 
 from ff_kinematics.conventions import (
     as_matrix,
-    as_pose,
     as_scalar,
     as_vector,
     check_rigid_body_inertia,
@@ -90,7 +89,8 @@ class TumblingTarget:
     The centre of mass moves uniformly with ``linear_velocity``. Integrated by RKMK4
     (:mod:`ff_kinematics.lie`) in sub-steps of at most ``max_step`` seconds.
 
-    >>> target = TumblingTarget.uniform_spin(TargetSatellite.reference(), [0, 0, 0, 0, 0, 0, 1], np.radians(4))
+    >>> satellite = TargetSatellite.reference()
+    >>> target = TumblingTarget.uniform_spin(satellite, [0, 0, 0, 0, 0, 0, 1], np.radians(4))
     >>> start = target.docking_pose()
     >>> target.step(90.0)  # one revolution at 4 deg/s: the docking point is back
     >>> bool(np.allclose(target.docking_pose()[:3], start[:3], atol=1e-9))
@@ -108,7 +108,7 @@ class TumblingTarget:
         """``pose`` of the target frame, ``angular_velocity`` (world axes, rad/s), CoM ``linear_velocity``."""
         self.satellite = satellite
         self.max_step = as_scalar("max_step", max_step, positive=True)
-        placement = pose_to_se3(as_pose("target pose", pose))
+        placement = pose_to_se3(pose, "target pose")
         self._rotation = placement.rotation.copy()
         self._com = placement.act(satellite.com)
         self._body_rate = self._rotation.T @ as_vector("angular_velocity", angular_velocity, 3)
@@ -128,14 +128,18 @@ class TumblingTarget:
         axis = axis / np.linalg.norm(axis)
         moment = satellite.inertia @ axis
         if np.linalg.norm(moment - (axis @ moment) * axis) > 1e-9 * np.linalg.norm(satellite.inertia):
-            raise ValueError(f"axis {axis.tolist()} is not a principal axis of the target; the spin would not be uniform")
-        rotation = pose_to_se3(as_pose("target pose", pose)).rotation
+            raise ValueError(
+                f"axis {axis.tolist()} is not a principal axis of the target; the spin would not be uniform"
+            )
+        rotation = pose_to_se3(pose, "target pose").rotation
         return cls(satellite, pose, rotation @ axis * as_scalar("rate", rate), **kwargs)
 
     def copy(self) -> TumblingTarget:
         """An independent copy of the current state."""
         other = object.__new__(TumblingTarget)
-        other.__dict__.update({k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()})
+        other.__dict__.update(
+            {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+        )
         return other
 
     def step(self, dt: float) -> None:
@@ -170,6 +174,11 @@ class TumblingTarget:
     def angular_velocity(self) -> np.ndarray:
         """Angular velocity, world axes."""
         return self._rotation @ self._body_rate
+
+    @property
+    def linear_velocity(self) -> np.ndarray:
+        """Velocity of the centre of mass, world axes (constant)."""
+        return self._com_velocity.copy()
 
     def _point_twist(self, point: np.ndarray) -> np.ndarray:
         omega = self.angular_velocity

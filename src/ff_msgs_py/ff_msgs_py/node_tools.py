@@ -80,25 +80,36 @@ class ReasonLog:
 
 
 def run_node(node_class, args=None) -> None:
-    """Entry point of a node executable: construct, spin until Ctrl-C or SIGTERM, clean up.
+    """Entry point of a node executable: construct, spin until SIGINT or SIGTERM, then clean up.
 
-    A node that rejects its parameters (ValueError while constructing) exits with code 2 and the
-    reason on the log, instead of a traceback.
+    rclpy's own signal handler shuts the context down under the executor's feet, and a message
+    being taken at that instant raises from inside the executor; so the signals only set a flag
+    here, and the node stops spinning between callbacks. A node that rejects its parameters
+    (ValueError while constructing) exits with code 2 and the reason on the log, not a traceback.
     """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
+    import signal
+    import threading
 
-    rclpy.init(args=args)
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = node_class()
     except ValueError as error:
         rclpy.logging.get_logger(node_class.default_name).fatal(str(error))
         rclpy.try_shutdown()
         raise SystemExit(2) from None
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+from ff_kinematics.conventions import pose_to_se3, se3_to_pose, skew
 
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 ZERO_TWIST = np.zeros(6)
@@ -36,8 +37,8 @@ def quaternion_error(q_desired: np.ndarray, q_actual: np.ndarray) -> np.ndarray:
     >>> quaternion_error(np.array([0.0, 0.0, math.sin(0.05), math.cos(0.05)]), np.array([0.0, 0.0, 0.0, 1.0]))
     array([0.        , 0.        , 0.09995834])
     """
-    xd, yd, zd, wd = (float(c) for c in q_desired)
-    xa, ya, za, wa = (float(c) for c in q_actual)
+    xd, yd, zd, wd = np.asarray(q_desired, dtype=float).tolist()
+    xa, ya, za, wa = np.asarray(q_actual, dtype=float).tolist()
     # ε = η_a ε_d − η_d ε_a − ε_d × ε_a and η = η_d η_a + ε_d·ε_a (Hamilton product with the conjugate)
     scale = -2.0 if wd * wa + xd * xa + yd * ya + zd * za < 0.0 else 2.0
     return np.array(
@@ -97,9 +98,12 @@ def tracking_gain(gain) -> np.ndarray:
 
 
 def transfer_twist(twist: np.ndarray, from_point: np.ndarray, to_point: np.ndarray) -> np.ndarray:
-    """Twist of a rigid body re-expressed at another of its points: ``v₂ = v₁ + ω × (p₂ − p₁)``, paper eq. (7)."""
+    """Twist of a rigid body re-expressed at another of its points, paper eq. (7).
+
+    ``v₂ = v₁ + ω × (p₂ − p₁)``, the angular velocity unchanged.
+    """
     moved = np.array(twist, dtype=float)
-    moved[:3] += pin.skew(twist[3:]) @ (to_point - from_point)
+    moved[:3] += skew(twist[3:]) @ (to_point - from_point)
     return moved
 
 
@@ -122,13 +126,13 @@ def compose_motion(
     relative twist rotated into world axes:
     ``ω = ω_F + R_F ω_rel`` and ``v = v_F + ω_F × (p − p_F) + R_F v_rel``.
     """
-    frame = pin.XYZQUATToSE3(frame_pose)
-    child = frame * pin.XYZQUATToSE3(relative_pose)
+    frame = pose_to_se3(frame_pose)
+    child = frame * pose_to_se3(relative_pose)
     rotation = frame.rotation
     twist = transfer_twist(frame_twist, frame.translation, child.translation)
     twist[:3] += rotation @ relative_twist[:3]
     twist[3:] += rotation @ relative_twist[3:]
-    return pin.SE3ToXYZQUAT(child), twist
+    return se3_to_pose(child), twist
 
 
 def docking_frame(
@@ -157,16 +161,16 @@ class RelativeReference:
     """
 
     def __init__(self, relative_pose: np.ndarray = IDENTITY_POSE):
-        self._relative = pin.XYZQUATToSE3(np.asarray(relative_pose, dtype=float))
+        self._relative = pose_to_se3(np.asarray(relative_pose, dtype=float))
 
     @property
     def relative_pose(self) -> np.ndarray:
         """The desired end-effector pose in F, 7-vector."""
-        return pin.SE3ToXYZQUAT(self._relative)
+        return se3_to_pose(self._relative)
 
     def resync(self, ee_pose: np.ndarray, frame_pose: np.ndarray = IDENTITY_POSE) -> None:
         """Make the reference coincide with the end-effector now (on a mode switch, after a halt)."""
-        self._relative = pin.XYZQUATToSE3(frame_pose).actInv(pin.XYZQUATToSE3(ee_pose))
+        self._relative = pose_to_se3(frame_pose).actInv(pose_to_se3(ee_pose))
 
     def step(
         self,
@@ -180,7 +184,7 @@ class RelativeReference:
         ``operator_twist`` is in F's axes, relative to F, at the end-effector. The returned twist
         includes it as feed-forward.
         """
-        desired = compose_motion(frame_pose, frame_twist, pin.SE3ToXYZQUAT(self._relative), operator_twist)
+        desired = compose_motion(frame_pose, frame_twist, se3_to_pose(self._relative), operator_twist)
         rotation = self._relative.rotation
         self._relative.rotation = pin.exp3(operator_twist[3:] * dt) @ rotation
         self._relative.translation = self._relative.translation + operator_twist[:3] * dt

@@ -37,8 +37,7 @@ BASE = {
     "size": Param(
         (1.8, 1.6, 1.4),
         "m",
-        "Box bus of a ~700 kg-class servicer (e.g. ESA's e.Deorbit / DLR DEOS studies, 1.5-2 m class); "
-        "our choice.",
+        "A 1.5-2 m box bus is typical of small servicer spacecraft of this mass; our choice.",
     ),
     "mass": Param(
         700.0,
@@ -74,12 +73,13 @@ ARM_MOUNT = {
 # from its joint along the link's +z axis; the next joint sits at the far end.
 ARM_SOURCE_LENGTH = (
     "Shoulder 0.3 m, upper arm and forearm 1.0 m each (two 0.5 m links), wrist 0.3 m: reach 2.6 m from "
-    "the face, so a docking point 1-2 m from the face is mid-workspace; a 2-3 m arm is typical of a "
-    "~100 kg space arm (JEMRMS small fine arm ~2 m, DLR ROKVISS/DEOS-type arms ~3 m). Our choice."
+    "the face, so a docking point 1-2 m from the face is mid-workspace while the 0.5 m minimum "
+    "chaser-target distance of sec. 5.2 can be kept; a 2-3 m reach is the order of the arms proposed "
+    "for ~100 kg-class manipulators on small servicers (the JEM small fine arm is about 2 m). Our choice."
 )
 ARM_SOURCE_MASS = (
-    "Arm total 100 kg (1/7 of the base, paper sec. 1), spread heavier at the shoulder where the big "
-    "drives sit, as in ERA/JEMRMS mass breakdowns; link 7 carries the end-effector/grapple. Our choice."
+    "Arm total 100 kg (1/7 of the base, paper sec. 1), heavier at the shoulder where the largest drives "
+    "sit, as in most serial arms; link 7 carries the end-effector/grapple. Our choice."
 )
 ARM_SOURCE_RADIUS = (
     "Drive housing / boom radius shrinking from shoulder to wrist; used for the cylinder inertia and "
@@ -92,7 +92,9 @@ ARM_SOURCE_LIMIT = (
     "positions and axis signs are unknown, so this is only loose consistency. Our choice."
 )
 ARM_SOURCE_VELOCITY = "5 deg/s: the joint maximum rate of the paper (sec. 5.2)."
-ARM_SOURCE_EFFORT = "Typical of ~100 kg space-arm drives (tens to a few hundred N m); not used by the kinematics."
+ARM_SOURCE_EFFORT = (
+    "Typical of ~100 kg space-arm drives (tens to a few hundred N m); not used by the kinematics."
+)
 
 ARM_LINKS = [
     # name, joint axis in the link frame, length (m), radius (m), mass (kg), lower, upper (deg)
@@ -107,26 +109,21 @@ ARM_LINKS = [
 ARM_VELOCITY_LIMIT = 5.0 * DEG
 ARM_EFFORT = 200.0
 
-EE = {
-    "offset": Param(
-        0.15,
-        "m",
-        "Tool frame ee at the far end of link 7 (grapple interface), z along the approach direction.",
-    ),
-}
-
 # Three reaction wheels, axes along base x, y, z (orthogonal triad, hence never coplanar, the usual
 # three-wheel layout). Positions sum to zero so that base body + wheels keep their centre of mass at
 # the base_link origin (the point B of sec. 4.3).
 WHEELS = {
-    "mass": Param(6.0, "kg", "Rotor mass of a ~60 N m s wheel for an 800 kg spacecraft (e.g. Honeywell HR12 class)."),
+    "mass": Param(
+        6.0, "kg", "Rotor mass of the ~50 N m s class of wheel used on spacecraft of this mass; our choice."
+    ),
     "radius": Param(0.16, "m", "Rotor modelled as a solid disc, 0.16 m radius."),
     "thickness": Param(0.05, "m", "Rotor disc thickness."),
     "velocity_limit": Param(
         6000.0 * 2.0 * math.pi / 60.0,
         "rad/s",
-        "6000 rpm, typical maximum wheel speed; momentum capacity I_zz*w_max = 48 N m s, above the arm's "
-        "~15 N m s at 5 deg/s.",
+        "6000 rpm, a typical maximum wheel speed; capacity I_zz w_max = 48 N m s per wheel, above the "
+        "arm's angular momentum at 5 deg/s on every joint (median 14, max 36 N m s over random "
+        "configurations of tecsas).",
     ),
     "positions": Param(
         ((0.0, 0.4, -0.4), (-0.4, 0.0, 0.4), (0.4, -0.4, 0.0)),
@@ -149,7 +146,9 @@ TARGET = {
         "Cylindrical small satellite; radius larger than the 0.4 m docking circle so the docking point "
         "lies on the top face, as a grapple fixture would. Our choice.",
     ),
-    "length": Param(1.0, "m", "Cylinder height; with r = 0.7 m the spin axis z is the major axis (stable flat spin)."),
+    "length": Param(
+        1.0, "m", "Cylinder height; with r = 0.7 m the spin axis z is the major axis (stable flat spin)."
+    ),
     "mass": Param(
         400.0,
         "kg",
@@ -270,7 +269,8 @@ def _arm() -> str:
         body += _visual_and_collision((0, 0, length / 2), _cylinder(radius, length))
         text += _link(name, body)
         parent, xyz, rpy = name, (0, 0, length), (0, 0, 0)
-    text += _joint("ee_joint", "fixed", parent, "ee", (0, 0, EE["offset"].value))
+    # Tool frame ee at the far end of link 7 (the grapple interface), z along the approach direction.
+    text += _joint("ee_joint", "fixed", parent, "ee", xyz)
     text += _link("ee")
     return text
 
@@ -289,10 +289,19 @@ def _wheels() -> str:
     mass, radius = WHEELS["mass"].value, WHEELS["radius"].value
     thickness = WHEELS["thickness"].value
     text = ""
-    for index, (position, axis) in enumerate(zip(WHEELS["positions"].value, WHEELS["axes"].value), start=1):
+    for index, (position, axis) in enumerate(
+        zip(WHEELS["positions"].value, WHEELS["axes"].value, strict=True), start=1
+    ):
         limit = {"effort": WHEELS["effort"].value, "velocity": WHEELS["velocity_limit"].value}
         text += _joint(
-            f"wheel{index}", "continuous", "base_link", f"wheel{index}_link", position, _rpy_aligning_z_with(axis), (0, 0, 1), limit
+            f"wheel{index}",
+            "continuous",
+            "base_link",
+            f"wheel{index}_link",
+            position,
+            _rpy_aligning_z_with(axis),
+            (0, 0, 1),
+            limit,
         )
         body = _inertial(mass, (0, 0, 0), cylinder_inertia(mass, radius, thickness))
         body += _shape("visual", (0, 0, 0), _cylinder(radius, thickness))
@@ -321,7 +330,9 @@ def target_urdf() -> str:
     dock_r = TARGET["docking_radius"].value
     body = _inertial(mass, (0, 0, 0), cylinder_inertia(mass, radius, length))
     body += _visual_and_collision((0, 0, 0), _cylinder(radius, length), "body")
-    body += _visual_and_collision((dock_r, 0, length / 2 + post_h / 2), _cylinder(post_r, post_h), "grapple_fixture")
+    body += _visual_and_collision(
+        (dock_r, 0, length / 2 + post_h / 2), _cylinder(post_r, post_h), "grapple_fixture"
+    )
     text = _link("target", body)
     text += _joint("docking_joint", "fixed", "target", "docking_point", (dock_r, 0, length / 2 + post_h))
     text += _link("docking_point")
@@ -380,20 +391,31 @@ def robots_md() -> str:
         "-",
         "Paper: about 1/7.",
     )
+    text += _row(
+        "tool frame ee",
+        _fmt((0.0, 0.0, ARM_LINKS[-1][2])),
+        "m",
+        "In the link7 frame: the far end of link 7 (grapple interface), z along the approach direction.",
+    )
+    text += _row("link collision", "one cylinder per link", "-", "Same cylinders as the inertia model.")
+    text += "\n### Arm links (joint i moves link i; each link frame at its joint, the link along its +z)\n\n"
+    text += _row(
+        "joint / link", "axis", "length (m)", "radius (m)", "mass (kg)", "CoM (m)", "Ixx, Iyy, Izz (kg m^2)",
+        "limits (deg)", "velocity (rad/s)", "effort (N m)",
+    )  # fmt: skip
+    text += _row(*["---"] * 10)
     for index, (name, axis, length, radius, mass, lower, upper) in enumerate(ARM_LINKS, start=1):
-        moments = cylinder_inertia(mass, radius, length)
-        prefix = f"joint{index} / {name}"
-        text += _row(f"{prefix} axis (in {name} frame)", _fmt(tuple(float(a) for a in axis)), "-", "S-R-S layout.")
-        text += _row(f"{prefix} length (joint{index} to next joint/ee)", _fmt(length), "m", ARM_SOURCE_LENGTH)
-        text += _row(f"{prefix} radius", _fmt(radius), "m", ARM_SOURCE_RADIUS)
-        text += _row(f"{prefix} mass", _fmt(mass), "kg", ARM_SOURCE_MASS)
-        text += _row(f"{prefix} CoM (in {name} frame)", _fmt((0.0, 0.0, length / 2)), "m", "Mid-length, on the link axis.")
-        text += _row(f"{prefix} inertia (Ixx, Iyy, Izz) about CoM", _fmt(moments), "kg m^2", "Solid cylinder.")
-        text += _row(f"{prefix} position limits", f"[{lower:g}, {upper:g}] deg", "deg", ARM_SOURCE_LIMIT)
-        text += _row(f"{prefix} velocity limit", _fmt(ARM_VELOCITY_LIMIT), "rad/s", ARM_SOURCE_VELOCITY)
-        text += _row(f"{prefix} effort limit", _fmt(ARM_EFFORT), "N m", ARM_SOURCE_EFFORT)
-    text += _row("ee offset from joint7 along link7 z", _fmt(EE["offset"].value), EE["offset"].unit, EE["offset"].source)
-    text += _row("link collision", "cylinder per link", "-", "Same cylinders as the inertia model.")
+        geometry = (_fmt(tuple(float(a) for a in axis)), _fmt(length), _fmt(radius), _fmt(mass))
+        inertial = (_fmt((0.0, 0.0, length / 2)), _fmt(cylinder_inertia(mass, radius, length)))
+        limits = (f"[{lower:g}, {upper:g}]", _fmt(ARM_VELOCITY_LIMIT), _fmt(ARM_EFFORT))
+        text += _row(f"joint{index} / {name}", *geometry, *inertial, *limits)
+    text += "\nWhere the arm numbers come from:\n\n"
+    text += "- axes: S-R-S layout (roll-pitch-roll shoulder, pitch elbow, roll-pitch-roll wrist).\n"
+    text += f"- lengths: {ARM_SOURCE_LENGTH}\n- radii: {ARM_SOURCE_RADIUS}\n- masses: {ARM_SOURCE_MASS}\n"
+    text += "- CoM and inertia: solid cylinder, CoM mid-length on the link axis.\n"
+    text += (
+        f"- limits: {ARM_SOURCE_LIMIT}\n- velocity: {ARM_SOURCE_VELOCITY}\n- effort: {ARM_SOURCE_EFFORT}\n"
+    )
     text += "\n## Reaction wheels of `tecsas_rw`\n\n"
     text += _row("parameter", "value", "unit", "source / reasoning")
     text += _row("---", "---", "---", "---")
@@ -412,7 +434,9 @@ def robots_md() -> str:
         "kg m^2",
         "Solid disc; I_zz is the ^iI_izz of sec. 4.2.",
     )
-    text += _row("wheel joints", "wheel1, wheel2, wheel3 (continuous)", "-", "After the arm joints in J* columns.")
+    text += _row(
+        "wheel joints", "wheel1, wheel2, wheel3 (continuous)", "-", "After the arm joints in J* columns."
+    )
     text += "\n## Target satellite `target`\n\n"
     text += _row("parameter", "value", "unit", "source / reasoning")
     text += _row("---", "---", "---", "---")

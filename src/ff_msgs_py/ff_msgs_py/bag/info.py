@@ -15,7 +15,10 @@ def format_info(reader: BagReader) -> str:
     size = sum(file.stat().st_size for file in reader.files)
     lines = [
         "",
-        _field("Files:", "\n".join(f"{indent if i else ''}{path}" for i, path in enumerate(metadata.relative_file_paths))),
+        _field(
+            "Files:",
+            "\n".join(f"{indent if i else ''}{path}" for i, path in enumerate(metadata.relative_file_paths)),
+        ),
         _field("Bag size:", format_size(size)),
         _field("Storage id:", metadata.storage_identifier),
         _field("ROS Distro:", metadata.ros_distro or "unknown"),
@@ -58,7 +61,8 @@ def format_time_point(nanoseconds: int) -> str:
     seconds, remainder = divmod(nanoseconds, 10**9)
     local = time.localtime(seconds)
     day = f"{local.tm_mday:2d}"
-    return f"{time.strftime('%b', local)} {day} {time.strftime('%Y %H:%M:%S', local)}.{remainder:09d} ({format_seconds(nanoseconds)})"
+    clock = time.strftime("%Y %H:%M:%S", local)
+    return f"{time.strftime('%b', local)} {day} {clock}.{remainder:09d} ({format_seconds(nanoseconds)})"
 
 
 def format_qos(profile: QosProfile | None) -> str:

@@ -103,7 +103,12 @@ class BagMetadata:
 
     @classmethod
     def single_file(
-        cls, file_name: str, topics: list[TopicInfo], starting_time: int, duration: int, ros_distro: str = "jazzy"
+        cls,
+        file_name: str,
+        topics: list[TopicInfo],
+        starting_time: int,
+        duration: int,
+        ros_distro: str = "jazzy",
     ) -> "BagMetadata":
         """Metadata of a one-file bag, the counts summed from ``topics``."""
         count = sum(topic.message_count for topic in topics)

@@ -145,7 +145,13 @@ def publisher_for_recorded(offers: list[QosProfile], depth: int) -> QosProfile:
     recorded offer when all publishers agreed on the policies that decide compatibility, else
     rmw's default; the history is a keep-last of ``depth`` (live publishers do not report theirs)."""
     decisive = {
-        (offer.reliability, offer.durability, offer.deadline, offer.liveliness, offer.liveliness_lease_duration)
+        (
+            offer.reliability,
+            offer.durability,
+            offer.deadline,
+            offer.liveliness,
+            offer.liveliness_lease_duration,
+        )
         for offer in offers
     }
     base = offers[0] if len(decisive) == 1 else QosProfile()

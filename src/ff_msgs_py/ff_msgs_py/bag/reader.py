@@ -6,9 +6,9 @@ Decoding is left to the caller: ``rclpy.serialization.deserialize_message`` in a
 """
 
 import heapq
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
 import yaml
 from mcap.exceptions import McapError
@@ -39,7 +39,9 @@ class BagReader:
         if path.is_dir():
             metadata = BagMetadata.load(path)
             if metadata.storage_identifier != "mcap":
-                raise ValueError(f"{path} uses storage {metadata.storage_identifier!r}; only mcap is supported")
+                raise ValueError(
+                    f"{path} uses storage {metadata.storage_identifier!r}; only mcap is supported"
+                )
             self.files = [path / Path(name).name for name in metadata.relative_file_paths]
         elif path.is_file():
             metadata = None
@@ -50,7 +52,9 @@ class BagReader:
         self._streams = [open(file, "rb") for file in self.files]
         try:
             self._readers = [SeekingReader(stream) for stream in self._streams]
-            self._summaries = [_summary_of(reader, file) for reader, file in zip(self._readers, self.files)]
+            self._summaries = [
+                _summary_of(reader, file) for reader, file in zip(self._readers, self.files, strict=True)
+            ]
         except (McapError, ValueError) as error:
             self.close()
             raise ValueError(f"cannot read {path}: {error}") from None
@@ -75,14 +79,6 @@ class BagReader:
         """Log time of the last message (ns)."""
         return self.start_time + self.duration
 
-    def definition(self, type_name: str) -> tuple[str, str]:
-        """``(encoding, text)`` of the schema recorded for a type."""
-        for summary in self._summaries:
-            for schema in summary.schemas.values():
-                if schema.name == type_name:
-                    return schema.encoding, schema.data.decode()
-        raise ValueError(f"bag {self.path} has no schema for {type_name!r}")
-
     def messages(
         self, topics: Iterable[str] | None = None, start_time: int | None = None, end_time: int | None = None
     ) -> Iterator[BagMessage]:
@@ -90,7 +86,7 @@ class BagReader:
         topics = None if topics is None else list(topics)
         per_file = [
             self._file_messages(reader, summary, topics, start_time, end_time)
-            for reader, summary in zip(self._readers, self._summaries)
+            for reader, summary in zip(self._readers, self._summaries, strict=True)
         ]
         yield from heapq.merge(*per_file, key=lambda message: message.log_time)
 
@@ -106,7 +102,9 @@ class BagReader:
 
     @staticmethod
     def _file_messages(reader, summary, topics, start_time, end_time) -> Iterator[BagMessage]:
-        for schema, channel, message in reader.iter_messages(topics=topics, start_time=start_time, end_time=end_time):
+        for schema, channel, message in reader.iter_messages(
+            topics=topics, start_time=start_time, end_time=end_time
+        ):
             yield BagMessage(
                 topic=channel.topic,
                 type=schema.name if schema is not None else "",
@@ -139,14 +137,20 @@ class BagReader:
                 count += statistics.message_count
         duration = end - start if count else 0
         return BagMetadata.single_file(
-            self.files[0].name, topics, starting_time=start, duration=duration, ros_distro=self._recorded_ros_distro()
+            self.files[0].name,
+            topics,
+            starting_time=start,
+            duration=duration,
+            ros_distro=self._recorded_ros_distro(),
         )
 
     def _recorded_ros_distro(self) -> str:
         """``ros_distro`` of the ``rosbag2`` metadata record rosbag2 (and our writer) put in the file."""
         for record in self._readers[0].iter_metadata():
             if record.name == "rosbag2" and "serialized_metadata" in record.metadata:
-                return BagMetadata.from_node(yaml.safe_load(record.metadata["serialized_metadata"])).ros_distro
+                return BagMetadata.from_node(
+                    yaml.safe_load(record.metadata["serialized_metadata"])
+                ).ros_distro
         return ""
 
 
@@ -157,6 +161,7 @@ def _summary_of(reader: SeekingReader, file: Path):
         summary = None
     if summary is None or summary.statistics is None:
         raise ValueError(
-            f"{file} has no summary: the recording did not finish (rebuild it with `ff bag recover {file} -o DIR`)"
+            f"{file} has no summary: the recording did not finish "
+            f"(rebuild it with `ff bag recover {file} -o DIR`)"
         )
     return summary

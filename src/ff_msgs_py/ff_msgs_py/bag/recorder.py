@@ -22,10 +22,11 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from ff_msgs_py.bag.qos import subscription_for_offers
-from ff_msgs_py.bag.ros_interop import message_class, qos_from_rclpy, qos_to_rclpy
+from ff_msgs_py.bag.ros_interop import qos_from_rclpy, qos_to_rclpy
 from ff_msgs_py.bag.schema import type_description_hash
 from ff_msgs_py.bag.topics import TopicSelection
 from ff_msgs_py.bag.writer import BagWriter
+from ff_msgs_py.messages import message_class
 
 # Reader history: deep enough to hold ~50 ms at 20 kHz while the writer closes a chunk.
 SUBSCRIPTION_DEPTH = 1000
@@ -86,7 +87,9 @@ class Recorder:
         return sum(self._take_all(name, recorded) for name, recorded in self.topics.items())
 
     def _subscribe(self, name: str, type_name: str) -> None:
-        publishers = [info for info in self.node.get_publishers_info_by_topic(name) if info.topic_type == type_name]
+        publishers = [
+            info for info in self.node.get_publishers_info_by_topic(name) if info.topic_type == type_name
+        ]
         if not publishers:
             return  # only subscribers so far: the offered QoS is not known until a publisher appears
         offers = [qos_from_rclpy(info.qos_profile) for info in publishers]
@@ -154,9 +157,13 @@ def _write_with_info(write, channel_id: int, data: bytes, info: dict) -> None:
 
 
 def run(
-    writer: BagWriter, selection: TopicSelection, stop, executor: str = "single", discovery_period: float = 0.1
+    writer: BagWriter,
+    selection: TopicSelection,
+    stop,
+    executor: str = "single",
+    discovery_period: float = 0.1,
 ) -> int:
-    """Record until ``stop`` (a ``threading.Event``) is set, then finish the bag; returns the message count."""
+    """Record until ``stop`` (a ``threading.Event``) is set, then finish the bag; returns the count."""
     if executor not in EXECUTORS:
         raise ValueError(f"executor {executor!r} is not one of {', '.join(EXECUTORS)}")
     context = rclpy.Context()

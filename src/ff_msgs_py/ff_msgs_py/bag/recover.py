@@ -34,7 +34,7 @@ class RecoveryReport:
     stopped_at: str
 
 
-def recover(source, destination, options: StorageOptions = StorageOptions()) -> RecoveryReport:
+def recover(source, destination, options: StorageOptions | None = None) -> RecoveryReport:
     """Write every complete message of the MCAP file ``source`` into the new bag ``destination``."""
     source = Path(source)
     if not source.is_file():
@@ -45,13 +45,15 @@ def recover(source, destination, options: StorageOptions = StorageOptions()) -> 
     complete = False
     stopped_at = "end of file"
     with open(source, "rb") as file:
+        if file.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise ValueError(f"{source} is not an MCAP file (no MCAP magic at its start)")
         stream = io.BufferedReader(_Prefix(file, _complete_records_length(file)))
         records = StreamReader(stream, validate_crcs=True).records
         try:
             first = next(records)
         except McapError as error:
-            raise ValueError(f"{source} is not an MCAP file: {error}") from None
-        writer = BagWriter(destination, options)
+            raise ValueError(f"{source} has no readable MCAP header: {error}") from None
+        writer = BagWriter(destination, options or StorageOptions())
         try:
             for record in _complete_records(records, first):
                 if isinstance(record, Schema):
@@ -60,7 +62,9 @@ def recover(source, destination, options: StorageOptions = StorageOptions()) -> 
                     channels.setdefault(record.id, record)
                 elif isinstance(record, Message):
                     if record.channel_id not in new_channel_ids:
-                        new_channel_ids[record.channel_id] = _add_channel(writer, channels, schemas, record.channel_id)
+                        new_channel_ids[record.channel_id] = _add_channel(
+                            writer, channels, schemas, record.channel_id
+                        )
                     writer.write(
                         new_channel_ids[record.channel_id],
                         record.log_time,

@@ -44,7 +44,11 @@ class TopicSelection:
     def matches(self, topic: str) -> bool:
         if self.exclude is not None and re.fullmatch(self.exclude, topic):
             return False
-        return self.all_topics or topic in self.names or (self.regex is not None and bool(re.fullmatch(self.regex, topic)))
+        return (
+            self.all_topics
+            or topic in self.names
+            or (self.regex is not None and bool(re.fullmatch(self.regex, topic)))
+        )
 
 
 def parse_remaps(specs: list[str]) -> dict[str, str]:

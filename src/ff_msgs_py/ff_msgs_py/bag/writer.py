@@ -8,7 +8,9 @@ channels, statistics, chunk and metadata indexes, summary offsets) and the foote
 
 Unlike rosbag2, the open chunk is also closed and handed to the operating system every
 ``flush_period`` seconds, so a recorder that is killed outright loses at most that much: every
-earlier chunk is complete and :func:`ff_msgs_py.bag.recover.recover` salvages it.
+earlier chunk is complete and :func:`ff_msgs_py.bag.recover.recover` salvages it. For the same
+reason schema and channel records go to the file when a topic is added, not (as mcap's C++
+writer does) into the chunk of the topic's first message.
 
 >>> import tempfile, pathlib
 >>> from ff_msgs_py.bag.reader import BagReader
@@ -86,7 +88,8 @@ class StorageOptions:
             raise ValueError(f"compression {self.compression!r} is not one of {', '.join(COMPRESSIONS)}")
         if self.compression_level not in COMPRESSION_LEVELS["zstd"]:
             raise ValueError(
-                f"compression level {self.compression_level!r} is not one of {', '.join(COMPRESSION_LEVELS['zstd'])}"
+                f"compression level {self.compression_level!r} is not one of"
+                f" {', '.join(COMPRESSION_LEVELS['zstd'])}"
             )
         if self.chunk_size <= 0:
             raise ValueError(f"chunk size must be positive, got {self.chunk_size}")
@@ -107,20 +110,20 @@ def storage_options(preset: str = "none", **overrides) -> StorageOptions:
     """A preset with explicit settings laid over it, as rosbag2 overlays a storage config on a preset."""
     if preset not in STORAGE_PRESETS:
         raise ValueError(f"storage preset {preset!r} is not one of {', '.join(STORAGE_PRESETS)}")
-    return replace(STORAGE_PRESETS[preset], **{key: value for key, value in overrides.items() if value is not None})
+    return replace(STORAGE_PRESETS[preset], **overrides)
 
 
 class BagWriter:
     """Writes one bag directory. Not thread-safe: call it from one thread (the recorder's executor)."""
 
-    def __init__(self, directory, options: StorageOptions = StorageOptions(), ros_distro: str | None = None):
+    def __init__(self, directory, options: StorageOptions | None = None, ros_distro: str | None = None):
         directory = Path(directory)
         if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
             raise ValueError(f"output {directory} already exists and is not an empty directory")
         directory.mkdir(parents=True, exist_ok=True)
         self.directory = directory
         self.path = directory / f"{directory.name}_0.mcap"
-        self.options = options
+        self.options = options = options or StorageOptions()
         self.ros_distro = ros_distro or os.environ.get("ROS_DISTRO") or "jazzy"
         self._compress = _compressor(options.compression, options.compression_level)
         self._file = open(self.path, "xb")
@@ -128,7 +131,6 @@ class BagWriter:
         self._schemas: dict[str, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._topics: dict[int, TopicInfo] = {}
-        self._channels_written: set[int] = set()
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._channel_counts: dict[int, int] = {}
@@ -141,10 +143,7 @@ class BagWriter:
         self._closed = False
         self._emit(MCAP_MAGIC)
         self._emit_record(Header(profile=PROFILE, library=LIBRARY))
-
-    @property
-    def message_count(self) -> int:
-        return self._message_count
+        self._file.flush()  # from the start, a kill leaves a file recognisable as MCAP
 
     def add_topic(
         self,
@@ -164,11 +163,11 @@ class BagWriter:
             raise ValueError(f"topic {name!r} is already in the bag")
         if type_name not in self._schemas:
             encoding, text = definition or message_definition(type_name)
-            self._schemas[type_name] = Schema(
-                id=len(self._schemas) + 1, name=type_name, encoding=encoding, data=text.encode()
-            )
+            schema = Schema(id=len(self._schemas) + 1, name=type_name, encoding=encoding, data=text.encode())
+            self._schemas[type_name] = schema
+            self._emit_record(schema)
         channel_id = len(self._channels) + 1
-        self._channels[channel_id] = Channel(
+        channel = Channel(
             id=channel_id,
             topic=name,
             message_encoding=SERIALIZATION_FORMAT,
@@ -178,21 +177,23 @@ class BagWriter:
                 "topic_type_hash": type_description_hash,
             },
         )
-        self._topics[channel_id] = TopicInfo(name, type_name, list(offered_qos_profiles), type_description_hash)
+        # Written at once, outside any chunk: a recording killed before this topic's first flushed
+        # message still names the topic, its QoS and its type.
+        self._emit_record(channel)
+        self._file.flush()
+        self._channels[channel_id] = channel
+        self._topics[channel_id] = TopicInfo(
+            name, type_name, list(offered_qos_profiles), type_description_hash
+        )
         return channel_id
 
-    def write(self, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+    def write(
+        self, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0
+    ) -> None:
         """Append one serialized message (times in nanoseconds since the epoch)."""
         if channel_id not in self._topics:
             raise ValueError(f"unknown channel id {channel_id}")
         self._check_open()
-        if channel_id not in self._channels_written:
-            # As mcap's writer does: schema and channel go into the chunk of their first message,
-            # so every chunk a killed recording leaves can be decoded on its own.
-            channel = self._channels[channel_id]
-            self._chunk_records.extend(self._schema_record_if_new(channel.schema_id))
-            self._chunk_records.extend(_record_bytes(channel))
-            self._channels_written.add(channel_id)
         offsets = self._chunk_index.setdefault(channel_id, [])
         offsets.append(log_time)
         offsets.append(len(self._chunk_records))
@@ -228,7 +229,9 @@ class BagWriter:
         metadata_offset = self._position
         metadata_bytes = _record_bytes(metadata_record)
         self._emit(metadata_bytes)
-        self._metadata_indexes.append(MetadataIndex(offset=metadata_offset, length=len(metadata_bytes), name="rosbag2"))
+        self._metadata_indexes.append(
+            MetadataIndex(offset=metadata_offset, length=len(metadata_bytes), name="rosbag2")
+        )
         self._emit_record(DataEnd(data_section_crc=0))
         self._write_summary()
         self._file.close()
@@ -256,14 +259,6 @@ class BagWriter:
         self._chunk_index: dict[int, list[int]] = {}
         self._chunk_start = 2**64 - 1
         self._chunk_end = 0
-        self._chunk_schemas: set[int] = set()
-
-    def _schema_record_if_new(self, schema_id: int) -> bytes:
-        if schema_id in self._chunk_schemas:
-            return b""
-        self._chunk_schemas.add(schema_id)
-        schema = next(schema for schema in self._schemas.values() if schema.id == schema_id)
-        return _record_bytes(schema)
 
     def _write_chunk(self) -> None:
         records = bytes(self._chunk_records)
@@ -282,7 +277,7 @@ class BagWriter:
         index_bytes = bytearray()
         for channel_id, flat in self._chunk_index.items():
             index_offsets[channel_id] = chunk_offset + len(chunk_bytes) + len(index_bytes)
-            entries = list(zip(flat[0::2], flat[1::2]))
+            entries = list(zip(flat[0::2], flat[1::2], strict=True))
             index_bytes += _record_bytes(MessageIndex(channel_id=channel_id, records=entries))
         # One write per chunk: a kill lands between complete chunks or truncates the last one.
         self._emit(chunk_bytes + index_bytes)
@@ -317,7 +312,11 @@ class BagWriter:
             if not records:
                 continue
             group = b"".join(_record_bytes(record) for record in records)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + len(summary), group_length=len(group)))
+            offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode, group_start=summary_start + len(summary), group_length=len(group)
+                )
+            )
             summary += group
         summary_offset_start = summary_start + len(summary)
         for offset in offsets:
@@ -325,7 +324,13 @@ class BagWriter:
         footer_prefix = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, summary_offset_start)
         summary_crc = zlib.crc32(footer_prefix, zlib.crc32(summary))
         self._emit(bytes(summary))
-        self._emit_record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=summary_crc))
+        self._emit_record(
+            Footer(
+                summary_start=summary_start,
+                summary_offset_start=summary_offset_start,
+                summary_crc=summary_crc,
+            )
+        )
         self._emit(MCAP_MAGIC)
 
     def _statistics(self) -> Statistics:

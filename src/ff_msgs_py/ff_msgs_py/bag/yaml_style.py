@@ -12,7 +12,6 @@ b:
 d: ""
 """
 
-import json
 import re
 
 # Plain (unquoted) scalars yaml-cpp leaves alone; anything else is double-quoted.
@@ -45,8 +44,20 @@ def _scalar(value) -> str:
     if isinstance(value, str):
         if _PLAIN_STRING.fullmatch(value) and value.lower() not in _RESERVED_WORDS:
             return value
-        return json.dumps(value)
+        return '"' + "".join(_escaped(character) for character in value) + '"'
     raise ValueError(f"cannot emit {type(value).__name__} {value!r} as YAML")
+
+
+def _escaped(character: str) -> str:
+    """A character inside a double-quoted YAML scalar: printable ASCII as is, all else escaped."""
+    if character in '"\\':
+        return "\\" + character
+    code = ord(character)
+    if 0x20 <= code < 0x7F:
+        return character
+    if code <= 0xFF:
+        return f"\\x{code:02x}"
+    return f"\\u{code:04x}" if code <= 0xFFFF else f"\\U{code:08x}"
 
 
 def _block_lines(node, indent: int) -> list[str]:

@@ -1,0 +1,242 @@
+"""Resolver cost per cycle: ff_teleop on the free-floating tecsas, next to a MoveIt-Servo-like peer.
+
+Rows (µs per cycle: for each of 60 random regular configurations the fastest of REPEATS batches of
+BATCH calls — the least disturbed by whatever else the machine runs — averaged over configurations):
+
+- ff_teleop ``Resolver.resolve`` with all three objectives of section 2 (manipulability (5), joint
+  limits (6), chaser-target distance) and a target pose; the same with objectives off; and
+  ``Resolver.track`` (closed loop (13) + resolve), the planner's tracking step.
+- "library" is the time of the ff_kinematics calls the cycle makes (J*, m, the gradients, the tool pose),
+  measured alone; "glue" is the cycle with those calls replaced by lookups of their results, i.e. ours
+  (validation, the solve, barriers, margins, scaling, the result; the pseudo-inverse (2) is counted
+  here although it is ff_kinematics'). Measured separately, they need not add up exactly.
+- The peer does per cycle what moveit_servo does for a twist (``utils/common.cpp``): the fixed-base
+  Jacobian (Pinocchio, same URDF without the free flyer), its SVD pseudo-inverse, the singularity
+  velocity scale with its extra Jacobian + SVD at a probe step along the least singular vector, the
+  joint velocity-limit scale and the joints-to-halt check. Same language and libraries, so the ratio
+  compares the algorithms, not C++ with Python.
+
+Run with the workspace sourced: ``python bench/bench_teleop.py``.
+"""
+
+import contextlib
+import math
+import time
+
+import ff_teleop.resolver
+import numpy as np
+import pinocchio as pin
+
+from ff_kinematics import (
+    FreeFloatingRobot,
+    TargetSatellite,
+    manipulability,
+    manipulability_gradient,
+    reference_urdf,
+    satellite_distance_gradient,
+)
+from ff_teleop import Resolver, ResolverConfig, tracking_gain
+
+CONFIGURATIONS = 60
+REPEATS = 5
+BATCH = 20
+BASE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+TARGET_POSE = np.array([2.12, 0.0, -1.2, 0.0, 0.0, 0.0, 1.0])
+TWIST = np.array([0.01, -0.005, 0.004, 0.01, 0.0, -0.01])
+
+
+class MoveItServoLikePeer:
+    """moveit_servo's twist → joint-velocity step, on a fixed base (defaults of servo_parameters.yaml)."""
+
+    lower_singularity_threshold = 17.0
+    hard_stop_singularity_threshold = 30.0
+    leaving_singularity_threshold_multiplier = 2.0
+    joint_limit_margin = 0.1
+
+    def __init__(self, robot: FreeFloatingRobot):
+        self.model = pin.buildModelFromXML(reference_urdf(robot.name))
+        self.data = self.model.createData()
+        self.frame = self.model.getFrameId(robot.ee_frame)
+        self.velocity_limits = self.model.velocityLimit.copy()
+        self.lower, self.upper = self.model.lowerPositionLimit, self.model.upperPositionLimit
+
+    def jacobian(self, q):
+        return pin.computeFrameJacobian(self.model, self.data, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
+
+    def step(self, q, twist):
+        left, values, right_t = np.linalg.svd(self.jacobian(q), full_matrices=False)
+        pseudo_inverse = right_t.T @ np.diag(1.0 / values) @ left.T
+        rates = pseudo_inverse @ twist
+        rates *= self.singularity_scale(q, twist, left, values, pseudo_inverse)
+        bounded = np.clip(rates, -self.velocity_limits, self.velocity_limits)
+        moving = rates != 0.0
+        if moving.any():
+            rates *= float(np.min(bounded[moving] / rates[moving]))
+        halt = ((rates < 0) & (q < self.lower + self.joint_limit_margin)) | (
+            (rates > 0) & (q > self.upper - self.joint_limit_margin)
+        )
+        rates[halt] = 0.0
+        return rates
+
+    def singularity_scale(self, q, twist, left, values, pseudo_inverse):
+        towards = left[:, -1].copy()
+        condition = values[0] / values[-1]
+        probe = q + pseudo_inverse @ (towards / 100.0)
+        probe_values = np.linalg.svd(self.jacobian(probe), compute_uv=False)
+        if probe_values[0] / probe_values[-1] <= condition:
+            towards *= -1.0
+        moving_towards = float(towards @ twist) > 0.0
+        lower, hard = self.lower_singularity_threshold, self.hard_stop_singularity_threshold
+        upper = (
+            hard if moving_towards else lower + (hard - lower) * self.leaving_singularity_threshold_multiplier
+        )
+        if lower < condition < hard:
+            return 1.0 - (condition - lower) / (upper - lower)
+        return 0.0 if condition >= hard else 1.0
+
+
+def _configurations(robot, count):
+    rng, found = np.random.default_rng(42), []
+    while len(found) < count:
+        q = rng.uniform(0.8 * robot.lower, 0.8 * robot.upper)
+        if manipulability(robot.generalized_jacobian(q, BASE)) > ResolverConfig().damping_threshold:
+            found.append(q)
+    return found
+
+
+def _microseconds(call, configurations) -> float:
+    """Mean over configurations of the fastest batch's time per call."""
+    call(configurations[0])  # warm-up
+    per_configuration = []
+    for q in configurations:
+        fastest = math.inf
+        for _ in range(REPEATS):
+            start = time.perf_counter()
+            for _ in range(BATCH):
+                call(q)
+            fastest = min(fastest, (time.perf_counter() - start) / BATCH)
+        per_configuration.append(fastest * 1e6)
+    return float(np.mean(per_configuration))
+
+
+class _RecordedRobot:
+    """The robot's kinematics as lookups of results computed beforehand (to time the glue alone)."""
+
+    def __init__(self, robot: FreeFloatingRobot, configurations):
+        self._robot = robot
+        self._jacobians = {q.tobytes(): robot.generalized_jacobian(q, BASE) for q in configurations}
+        self._poses = {q.tobytes(): robot.ee_pose(q, BASE) for q in configurations}
+
+    def __getattr__(self, name):
+        return getattr(self._robot, name)
+
+    def generalized_jacobian(self, q, base_pose):
+        return self._jacobians[q.tobytes()].copy()
+
+    def ee_pose(self, q, base_pose):
+        return self._poses[q.tobytes()]
+
+
+@contextlib.contextmanager
+def _library_recorded(resolver: Resolver, target, configurations):
+    robot = resolver.robot
+    gradients = {q.tobytes(): manipulability_gradient(robot, q, BASE) for q in configurations}
+    distances = {
+        q.tobytes(): satellite_distance_gradient(robot, q, BASE, target, TARGET_POSE) for q in configurations
+    }
+    saved = (
+        resolver.robot,
+        ff_teleop.resolver.manipulability_gradient,
+        ff_teleop.resolver.satellite_distance_gradient,
+    )
+    resolver.robot = _RecordedRobot(robot, configurations)
+    ff_teleop.resolver.manipulability_gradient = lambda _robot, q, _base: gradients[q.tobytes()]
+    ff_teleop.resolver.satellite_distance_gradient = lambda _robot, q, *_: distances[q.tobytes()]
+    try:
+        yield
+    finally:
+        (
+            resolver.robot,
+            ff_teleop.resolver.manipulability_gradient,
+            ff_teleop.resolver.satellite_distance_gradient,
+        ) = saved
+
+
+def run() -> list[dict]:
+    robot = FreeFloatingRobot.reference("tecsas")
+    target = TargetSatellite.reference()
+    configurations = _configurations(robot, CONFIGURATIONS)
+    peer = MoveItServoLikePeer(robot)
+    peer_us = _microseconds(lambda q: peer.step(q, TWIST), configurations)
+
+    with_objectives = Resolver(robot, ResolverConfig(), target)
+    without = Resolver(
+        robot, ResolverConfig(manipulability_gain=0.0, joint_limit_gain=0.0, distance_gain=0.0)
+    )
+    gain = tracking_gain(1.0)
+    desired = {
+        q.tobytes(): robot.ee_pose(q, BASE) + np.array([0.01, 0, 0, 0, 0, 0, 0]) for q in configurations
+    }
+
+    def library_all(q):
+        manipulability(robot.generalized_jacobian(q, BASE))
+        manipulability_gradient(robot, q, BASE)
+        satellite_distance_gradient(robot, q, BASE, target, TARGET_POSE)
+
+    def library_plain(q):
+        manipulability(robot.generalized_jacobian(q, BASE))
+
+    def library_track(q):
+        library_all(q)
+        robot.ee_pose(q, BASE)
+
+    cases = [
+        (
+            "resolve, 3 objectives + target",
+            with_objectives,
+            lambda q: with_objectives.resolve(q, BASE, TWIST, TARGET_POSE),
+            library_all,
+        ),
+        ("resolve, objectives off", without, lambda q: without.resolve(q, BASE, TWIST), library_plain),
+        (
+            "track (13) + resolve, 3 objectives + target",
+            with_objectives,
+            lambda q: with_objectives.track(q, BASE, desired[q.tobytes()], TWIST, gain, TARGET_POSE),
+            library_track,
+        ),
+    ]
+    rows = []
+    for name, resolver, call, library in cases:
+        total = _microseconds(call, configurations)
+        library_us = _microseconds(library, configurations)
+        with _library_recorded(resolver, target, configurations):
+            glue = _microseconds(call, configurations)
+        rows.append(
+            {
+                "case (tecsas, free-floating)": name,
+                "µs/cycle": total,
+                "library µs": library_us,
+                "glue µs": glue,
+                "MoveIt-like fixed-base µs": peer_us,
+                "ratio to peer": total / peer_us,
+            }
+        )
+    return rows
+
+
+def main() -> None:
+    rows = run()
+    columns = list(rows[0])
+    widths = [max(len(c), *(len(_cell(r[c])) for r in rows)) for c in columns]
+    print(" | ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True)))
+    print("-|-".join("-" * w for w in widths))
+    for row in rows:
+        print(" | ".join(_cell(row[c]).ljust(w) for c, w in zip(columns, widths, strict=True)))
+
+
+def _cell(value) -> str:
+    return f"{value:.4g}" if isinstance(value, float) and math.isfinite(value) else str(value)
+
+
+if __name__ == "__main__":
+    main()

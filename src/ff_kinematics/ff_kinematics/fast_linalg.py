@@ -1,0 +1,35 @@
+"""Small dense linear algebra through LAPACK directly.
+
+numpy.linalg spends ~4 µs of wrapper per call on 6×6 problems, more than the arithmetic and more than the
+Pinocchio calls around it; scipy's raw LAPACK wrappers cost ~1 µs. Used on the hot paths only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg.lapack import dgesv, dpotrf
+
+
+def solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """x with matrix @ x = rhs (LU with partial pivoting); ValueError if the matrix is singular."""
+    _, _, solution, info = dgesv(matrix, rhs)
+    if info != 0:
+        raise ValueError(
+            "singular matrix in a momentum solve" if info > 0 else f"dgesv argument {-info} invalid"
+        )
+    return solution
+
+
+def sqrt_gram_determinant(matrix: np.ndarray) -> float:
+    """sqrt(det(A A^T)): the product of the Cholesky diagonal of A A^T (LU det if not positive definite)."""
+    gram = matrix @ matrix.T
+    factor, info = dpotrf(gram)
+    if info == 0:
+        value = math.prod(factor.diagonal().tolist())  # ndarray.prod costs 1 µs more on 6 numbers
+    else:
+        value = math.sqrt(max(float(np.linalg.det(gram)), 0.0))
+    if not math.isfinite(value):
+        raise ValueError("matrix must be finite")
+    return value

@@ -1,0 +1,73 @@
+"""The system after the grasp (paper section 3): the last link carries the target.
+
+With no relative motion between the target and the tool, the grasped system differs from the chaser only
+in the mass, centre of mass and inertia of the last link. Each function returns a new robot; the original
+is untouched.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import pinocchio as pin
+
+from ff_kinematics.conventions import (
+    as_matrix,
+    as_scalar,
+    as_vector,
+    check_rigid_body_inertia,
+    pose_to_se3,
+)
+from ff_kinematics.robot import FreeFloatingRobot
+
+if TYPE_CHECKING:
+    from ff_kinematics.target import TargetSatellite
+
+
+def _inertia_in_ee(name: str, mass, com, inertia) -> pin.Inertia:
+    mass = as_scalar(f"{name} mass", mass, positive=True)
+    inertia = as_matrix(f"{name} inertia", inertia, (3, 3))
+    check_rigid_body_inertia(name, mass, inertia)
+    return pin.Inertia(mass, as_vector(f"{name} com", com, 3), inertia)
+
+
+def _with_last_body(
+    robot: FreeFloatingRobot, body_in_ee: pin.Inertia, add: bool, name: str
+) -> FreeFloatingRobot:
+    model = robot.model.copy()
+    body = model.frames[robot._ee_id].placement.act(body_in_ee)  # ee coordinates -> last joint frame
+    joint = robot.last_joint_id
+    model.inertias[joint] = model.inertias[joint] + body if add else body
+    collision = None if robot.collision_model is None else robot.collision_model.copy()
+    return FreeFloatingRobot(model, robot.ee_frame, collision, name)
+
+
+def last_link_inertia(robot: FreeFloatingRobot) -> pin.Inertia:
+    """Inertia of the last link (all bodies rigidly fixed to it) in ``ee`` coordinates."""
+    return robot.model.frames[robot._ee_id].placement.actInv(robot.model.inertias[robot.last_joint_id])
+
+
+def replace_last_link_inertia(robot: FreeFloatingRobot, mass, com, inertia) -> FreeFloatingRobot:
+    """A copy of ``robot`` whose last link has the given mass, CoM and inertia (about the CoM), all in ee."""
+    body = _inertia_in_ee("last link", mass, com, inertia)
+    return _with_last_body(robot, body, add=False, name=f"{robot.name}+modified_last_link")
+
+
+def attach_payload(robot: FreeFloatingRobot, mass, com, inertia) -> FreeFloatingRobot:
+    """The grasped system: a rigid payload added to the last link (Pinocchio inertia addition).
+
+    ``com`` in ``ee`` coordinates, ``inertia`` (3, 3) about the payload's CoM in ``ee`` axes.
+    """
+    body = _inertia_in_ee("payload", mass, com, inertia)
+    return _with_last_body(robot, body, add=True, name=f"{robot.name}+payload")
+
+
+def attach_target(robot: FreeFloatingRobot, target: TargetSatellite, target_in_ee) -> FreeFloatingRobot:
+    """The grasped system with the target satellite, whose frame has pose ``target_in_ee`` in ``ee``.
+
+    With the tool frame held at ``docking_in_ee`` (an SE3) relative to the docking frame, it is
+    ``se3_to_pose(docking_in_ee * target.docking_placement.inverse())``.
+    """
+    placement = pose_to_se3(target_in_ee, "target_in_ee")
+    body = placement.act(pin.Inertia(target.mass, target.com, target.inertia))
+    return _with_last_body(robot, body, add=True, name=f"{robot.name}+{target.name}")

@@ -1,0 +1,191 @@
+"""The secondary objectives of the paper's section 2 (eq. (4)) and their gradients in q.
+
+Each ``*_gradient`` function returns ``(value, gradient)`` with the gradient an (n,) array over
+``robot.joint_names``; all gradients are analytic (the tests compare them with finite differences).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ff_kinematics.conventions import pose_to_se3
+from ff_kinematics.fast_linalg import sqrt_gram_determinant
+from ff_kinematics.robot import FreeFloatingRobot
+
+if TYPE_CHECKING:
+    from ff_kinematics.target import TargetSatellite
+
+
+def manipulability(jacobian) -> float:
+    """Manipulability measure m = sqrt(det(J J^T)), paper eq. (5).
+
+    Invariant under a rotation of the world and under moving the point along the last link (eq. (7)
+    multiplies J by a matrix of determinant 1). Zero when J has more rows than columns.
+
+    >>> manipulability(np.array([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0]]))
+    6.0
+    """
+    jacobian = np.asarray(jacobian, dtype=float)
+    if jacobian.ndim != 2:
+        raise ValueError(f"jacobian must be a 2-D array, got shape {jacobian.shape}")
+    return sqrt_gram_determinant(jacobian)
+
+
+def manipulability_gradient(robot: FreeFloatingRobot, q, base_pose) -> tuple[float, np.ndarray]:
+    """Manipulability (5) of J* and its analytic gradient dm/dq, (value, (n,)).
+
+    With J* = U diag(s) V^T, m = prod(s) and dm/dq_k = sum_i (prod_{j != i} s_j) u_i^T (dJ*/dq_k) v_i,
+    which stays finite at singular configurations (where m = 0 has a kink, any subgradient).
+    """
+    jacobian, derivative = robot.generalized_jacobian_derivative(q, base_pose)
+    if jacobian.shape[0] > jacobian.shape[1]:
+        return 0.0, np.zeros(robot.n)
+    left, values, right = np.linalg.svd(jacobian, full_matrices=False)
+    weight = (left * _products_of_others(values.tolist())) @ right
+    return float(np.prod(values)), derivative.reshape(robot.n, -1) @ weight.ravel()
+
+
+def _products_of_others(values: list[float]) -> np.ndarray:
+    """[prod_{j != i} values_j for each i], without dividing (values may be 0)."""
+    prefix = [1.0]
+    for value in values[:-1]:
+        prefix.append(prefix[-1] * value)
+    result = prefix[:]
+    suffix = 1.0
+    for i in range(len(values) - 1, -1, -1):
+        result[i] *= suffix
+        suffix *= values[i]
+    return np.array(result)
+
+
+def _scaled_joint_offsets(q, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+    """(q_i - q̄_i) / (q_iM - q_im) and the ranges; 0 and inf for joints without two finite limits."""
+    q = np.asarray(q, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    if q.ndim != 1 or lower.shape != q.shape or upper.shape != q.shape:
+        raise ValueError(
+            f"q, lower and upper must be vectors of one length, got {q.shape}, {lower.shape}, {upper.shape}"
+        )
+    if not math.isfinite(sum(q.tolist())):
+        raise ValueError(f"q must be finite, got {q.tolist()}")
+    span = upper - lower
+    if not (span > 0.0).all():  # also catches NaN limits
+        raise ValueError("joint limits must satisfy lower < upper (infinite for continuous joints)")
+    bounded = np.isfinite(span)
+    if bounded.all():
+        return (q - 0.5 * (lower + upper)) / span, span
+    scaled = np.zeros(q.size)
+    scaled[bounded] = (q[bounded] - 0.5 * (lower[bounded] + upper[bounded])) / span[bounded]
+    return scaled, np.where(bounded, span, np.inf)
+
+
+def joint_limit_objective(q, lower, upper) -> float:
+    """Distance from the mechanical joint limits, paper eq. (6).
+
+    l(q) = -1/(2n) sum_i ((q_i - q̄_i) / (q_iM - q_im))^2, q̄_i the middle of the range; joints without
+    finite limits (continuous) contribute nothing. Maximal (0) with every joint mid-range.
+
+    >>> joint_limit_objective([1.0, 0.0], [-1.0, -1.0], [1.0, 1.0])
+    -0.0625
+    """
+    scaled, _ = _scaled_joint_offsets(q, lower, upper)
+    return float(-(scaled @ scaled) / (2 * scaled.size))
+
+
+def joint_limit_gradient(q, lower, upper) -> tuple[float, np.ndarray]:
+    """Eq. (6) and its gradient dl/dq_i = -(q_i - q̄_i) / (n (q_iM - q_im)^2), (value, (n,))."""
+    scaled, span = _scaled_joint_offsets(q, lower, upper)
+    return float(-(scaled @ scaled) / (2 * scaled.size)), -scaled / (span * scaled.size)
+
+
+@dataclass(frozen=True)
+class ClosestPoints:
+    """Witness points of the chaser-target distance (world coordinates)."""
+
+    distance: float
+    """Signed distance (negative: penetration depth)."""
+    chaser_point: np.ndarray
+    target_point: np.ndarray
+    normal: np.ndarray
+    """Unit vector from the chaser towards the target."""
+    chaser_body: str
+    """Name of the chaser joint whose body carries ``chaser_point`` (``root_joint`` for the base)."""
+    chaser_joint_id: int
+    """Its Pinocchio joint id."""
+
+
+_DISTANCE_REQUEST = coal.DistanceRequest()
+# GJK's witness points on curved shapes converge much more slowly than the distance (a 1e-10 tolerance
+# leaves them ~1e-5 m off, i.e. a 1e-5 relative error in the gradient's normal); 1e-14 costs no more time.
+_DISTANCE_REQUEST.gjk_tolerance = 1e-14
+
+
+def satellite_closest_points(
+    robot: FreeFloatingRobot, q, base_pose, target: TargetSatellite, target_pose, include_arm: bool = False
+) -> ClosestPoints:
+    """Closest points between the chaser and the target satellite (coal), section 2 objective 3.
+
+    The chaser is the base's collision geometry and, if ``include_arm``, the arm links' too. By default the
+    arm is left out: the objective of the paper is the distance between the two satellites, and the tool
+    necessarily reaches the target's docking fixture.
+    """
+    model, data = robot.model, robot._data
+    qf = robot._configuration(q, base_pose)
+    pin.computeCentroidalMap(model, data, qf)
+    if not target.collision_geometries:
+        raise ValueError(f"target {target.name!r} has no collision geometry")
+    target_placement = pose_to_se3(target_pose, "target_pose")
+    target_shapes = [
+        (shape, _transform(target_placement * placement)) for shape, placement in target.collision_geometries
+    ]
+    best = None
+    for shape, placement, joint in robot._chaser_geometry(include_arm):
+        chaser_transform = _transform(placement)
+        for target_shape, target_transform in target_shapes:
+            result = coal.DistanceResult()
+            distance = coal.distance(
+                shape, chaser_transform, target_shape, target_transform, _DISTANCE_REQUEST, result
+            )
+            if best is None or distance < best.distance:
+                best = ClosestPoints(
+                    distance=float(distance),
+                    chaser_point=result.getNearestPoint1().copy(),
+                    target_point=result.getNearestPoint2().copy(),
+                    normal=result.normal.copy(),
+                    chaser_body=model.names[joint],
+                    chaser_joint_id=joint,
+                )
+    return best
+
+
+def _transform(placement: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(placement.rotation, placement.translation)
+
+
+def satellite_distance(
+    robot: FreeFloatingRobot, q, base_pose, target: TargetSatellite, target_pose, include_arm: bool = False
+) -> float:
+    """Minimum distance (m) between chaser and target satellite; see :func:`satellite_closest_points`."""
+    return satellite_closest_points(robot, q, base_pose, target, target_pose, include_arm).distance
+
+
+def satellite_distance_gradient(
+    robot: FreeFloatingRobot, q, base_pose, target: TargetSatellite, target_pose, include_arm: bool = False
+) -> tuple[float, np.ndarray]:
+    """Distance and its rate per unit joint rate, (value, (n,)), with the target held still.
+
+    The chaser moves through the base reaction (momentum conservation), so dd/dt = -n · v_c with v_c the
+    velocity of the chaser's witness point, v_c = J*_c qdot. As the paper stresses, this is not the
+    gradient of a function of q: the distance also depends on the base attitude, i.e. on the path taken.
+    """
+    closest = satellite_closest_points(robot, q, base_pose, target, target_pose, include_arm)
+    # satellite_closest_points left the centroidal map of this configuration in the robot's data.
+    jacobian = robot._point_jacobian(closest.chaser_joint_id, closest.chaser_point)
+    return closest.distance, -(closest.normal @ jacobian[:3])

@@ -237,6 +237,21 @@ def test_rate_limit_per_joint_and_robot_limit_both_apply(robot):
     assert (np.abs(rates) <= resolver.rate_limits * (1 + 1e-12)).all()
 
 
+def test_reaction_wheels_keep_their_own_rate_limit_and_the_twist_is_achieved():
+    """tecsas_rw: three continuous wheel joints (no position limits) after the arm."""
+    robot = FreeFloatingRobot.reference("tecsas_rw")
+    resolver = Resolver(robot)
+    arm = len(robot.arm_joint_names)
+    np.testing.assert_allclose(resolver.rate_limits[:arm], math.radians(5.0))
+    np.testing.assert_allclose(resolver.rate_limits[arm:], robot.velocity_limits[arm:])
+    q = np.concatenate((SET1, [0.3, -2.0, 10.0]))
+    twist = np.array([0.01, 0.0, 0.0, 0.0, 0.02, 0.0])
+    result = resolver.resolve(q, BASE, twist)
+    assert result.status == Status.NO_WARNING, result.text
+    measured = end_effector_twist_by_finite_differences(robot, q, BASE, result.joint_rates)
+    assert np.linalg.norm(measured - twist) <= 0.01 * np.linalg.norm(twist)
+
+
 # ------------------------------------------------------------------------------ position margins
 def test_joint_in_its_margin_is_locked_and_the_twist_kept_by_the_others(robot):
     config = ResolverConfig()
@@ -279,10 +294,11 @@ def test_joints_never_go_further_into_their_margins_in_closed_loop(robot):
     assert locked_seen, "the scenario should reach a margin"
 
 
-def test_all_joints_locked_gives_zero_rates(robot):
+def test_joints_inside_all_their_upper_margins_never_move_further_up(robot):
     resolver = Resolver(robot)
     q = resolver.margin_upper + 0.01
     result = resolver.resolve(q, BASE, robot.generalized_jacobian(q, BASE) @ np.full(7, 0.05))
+    assert result.has(Status.JOINT_BOUND)
     assert (result.joint_rates <= 0.0).all()
 
 

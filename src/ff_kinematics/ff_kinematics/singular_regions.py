@@ -2,49 +2,59 @@
 
 With three non-coplanar wheels the generalized Jacobian at the point of the last link that coincides with
 the system centre of mass is block triangular, ``J* = [[J_lin, 0], [J_ang, J_wheel]]`` with ``J_wheel``
-invertible (section 4.2), so ``rank J* = 3 + rank J_lin``: J* is singular exactly where
-``L = m_TOT J_lin`` (3 x n, column formula (10)) is. In the frame of section 4.3 (:class:`PaperFrame`) the
-first column of L is ``(0, m_0 a_0, 0)``, so L is singular exactly where the 2-vectors ``x_j = (L_1j, L_3j)``,
-j = 2..n, are all parallel, eq. (11). Column j depends on q_1..q_{j-1} only, so the condition splits into
-the chain (12): q_j solves ``det(r, x_{j+1}(q_j)) = 0`` given q_1..q_{j-1}, r the previous column.
+invertible (section 4.2), so ``rank J* = 3 + rank J_lin``: J* is singular exactly where ``L = m_TOT J_lin``
+(3 x n, column formula (10)) is. In the frame of section 4.3 (:class:`PaperFrame`) L's first column is
+``(0, m_0 a_0, 0)``, so L is singular exactly where the 2-vectors ``x_j = (L_1j, L_3j)``, j = 2..n, are all
+parallel, eq. (11). Column j depends on q_1..q_{j-1} only, so (11) is solved joint by joint, the chain (12).
 
-How :func:`singular_regions` solves the chain (section 4.3's iterative method):
+How :func:`singular_regions` runs section 4.3's iteration:
 
-- ``x_{j+1}`` as a function of q_j alone is a rigid rotation of the bodies beyond joint j about joint j's
-  axis, so ``det(r, x_{j+1}(q_j))`` is a trigonometric polynomial of degree 2 in q_j. Its five coefficients
-  come exactly from eq. (10) sampled at 8 angles (a discrete Fourier transform), and *all* its roots from
-  the eigenvalues of a 4 x 4 companion matrix (unit-circle roots of a quartic in exp(i q_j)) polished by
-  Newton steps — no grid, so no root is lost where two branches cross or a pair of roots merges.
-- The reference r is the largest of the previous columns, not only the one just before: at a solution
-  all non-zero columns are parallel, so this is (12) when every column is non-zero and stays (11) when some
-  vanish (a zero column makes (12) hold trivially for both its pairs). Where *all* previous columns
-  vanish q_j is unconstrained: a "free family" of singular configurations parametrised by q_j. The root
-  of the recursion is the family parametrised by q_1 (j = 2 of the paper: the curves in (q_1, q_2)); the
-  points of a family where the next column vanishes too are found exactly (common roots of its two
-  trigonometric components) and start families of their own.
-- A family is swept along its parameter at steps of ``max_step``, halving a step (down to
-  ``MIN_PARAMETER_STEP``) wherever the number of solutions changes (a fold, a root leaving the joint
-  limits) or a solution moves by more than ``max_step`` in joint space; consecutive solutions are linked
-  by a minimum-distance assignment into curves, and curve ends meeting at a fold are joined.
+- Turning joint j rigidly rotates everything beyond it about its axis, so column j+1 as a function of q_j
+  alone is exactly ``A + B cos q_j + C sin q_j`` (A, B, C from one evaluation of (10)), and eq. (12) for
+  q_j is ``a + b cos q_j + c sin q_j = 0``: both roots in closed form, so no root is lost where two
+  branches cross or merge (a fold, ``|a| = hypot(b, c)``). Roots are labelled by the sign in
+  ``q_j = atan2(c, b) +- arccos(-a / hypot(b, c))``, which keeps each branch continuous.
+- The reference for q_j is the largest of the previous columns, not only x_j: at a solution all non-zero
+  columns are parallel, so this is (12) when every column is non-zero and stays (11) when some vanish.
+- q_j is *free* where the chain does not constrain it: all previous columns vanish (no reference), or (12)
+  holds identically in q_j (a = b = c = 0). The paper assumes neither happens except at isolated points;
+  on an arm with a spherical shoulder and link centres of mass on the link axes (our S-R-S ``tecsas``)
+  columns 1-3 are coplanar for every configuration, (12) for j = 2 holds identically and the singular
+  set has two- and three-dimensional pieces. The iteration handles this explicitly:
 
-Every configuration is then checked against (11) directly: ``sigma_min(L) / sigma_max(L)`` must be below
-``SINGULARITY_TOLERANCE``. Each curve point carries q_1..q_{n-1}; q_n is free (section 3), and the
-Cartesian region is traced by the origin of joint n (a point of the n-th joint axis) in ``base_link``.
+  * a *family* fixes q_1..q_{k-1} (each either a free value or a labelled root) and sweeps q_k; every
+    deeper joint is a labelled root, so each label sequence traces one curve;
+  * where a deeper joint is free along the whole sweep, a new family is started at every
+    ``wire_spacing`` of q_k: a two-dimensional piece is drawn as a set of curves ("wires") that far apart;
+  * where a deeper joint becomes free at isolated points (a vanishing reference or an identically
+    satisfied equation), the points are found as zeros of that level's coefficients (local minima along
+    the sweep, refined by least squares over the family's free coordinates) and start families of their
+    own;
+  * where every remaining joint is free (a "free tail", like q_n itself in section 3) the configuration
+    is reported once with those joints listed in :attr:`SingularCurve.free_joints` (values mid-range).
+
+- A sweep steps ``max_step`` in its parameter and halves a step (down to ``MIN_PARAMETER_STEP``) wherever a
+  branch appears or disappears (a fold, a joint limit) or moves more than ``max_step`` in joint space.
+
+Every configuration is finally checked against (11) directly: ``sigma_min(L) / sigma_max(L)`` must be
+below ``SINGULARITY_TOLERANCE``. The Cartesian regions are traced by :func:`axis_point`, the point of the
+n-th joint axis nearest to the (n-1)-th axis (the wrist centre for a spherical wrist): it belongs to link
+n-1, so it depends on q_1..q_{n-1} only, as section 4.3 requires.
 
 Without wheels (``tecsas``) the same L describes only the linear part of J* at that point: an L-singular
-configuration is J*-singular (``rank J* <= rank J_lin + 3``), but J* is also singular wherever its angular
-part or the coupling loses rank, a set of dimension n - 3 that fills the workspace (section 4.1); the
-curves are then a one-dimensional subset of the singular set, as the paper's use on Tecsas implies.
+configuration is J*-singular (``rank J* <= rank J_lin + 3``), but J* is also singular where its angular
+part or the coupling loses rank, which section 4.1 shows can fill the workspace; the regions are then a
+subset of the singular set, which is how the paper's use of the method on Tecsas must be read.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import linear_sum_assignment
+from scipy.optimize import least_squares
 
 from ff_kinematics.conventions import as_vector
 from ff_kinematics.robot import FreeFloatingRobot
@@ -55,21 +65,22 @@ IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 
 DEFAULT_MAX_STEP = 0.02
 """Largest joint-space distance (rad, Euclidean over q_1..q_{n-1}) between consecutive curve points."""
+DEFAULT_WIRE_SPACING = 0.05
+"""Spacing (rad) of the curves that draw a two-dimensional piece of the singular set."""
 MIN_PARAMETER_STEP = 1e-7
-"""A family's parameter step is halved no further than this (rad): the gap left at a fold or limit."""
+"""A sweep's parameter step is halved no further than this (rad)."""
 A0_TOLERANCE = 1e-6
 """Distance (m) between B and the first joint axis below which a_0 counts as zero (no paper frame)."""
-ZERO_COLUMN_TOLERANCE = 1e-9
-"""A column 2-vector (L_1j, L_3j) shorter than this times m_TOT * reach counts as zero."""
-UNIT_CIRCLE_TOLERANCE = 1e-6
-"""A companion-matrix root z is a real angle when | |z| - 1 | is below this."""
+FREE_TOLERANCE = 1e-9
+"""A joint is free where its reference column is shorter than this times m_TOT * reach, or where the
+coefficients (a, b, c) of its equation (with a unit reference, divided by m_TOT * reach) are below this."""
 SINGULARITY_TOLERANCE = 1e-6
 """Every reported configuration has sigma_min(L) / sigma_max(L) below this (checked)."""
 WHEEL_AXIS_TOLERANCE = 1e-9
 """A wheel's centre of mass must lie within this distance (m) of its axis (section 4.2)."""
 
-_SAMPLES = 8  # angles per trigonometric polynomial of degree 2 (exact DFT up to harmonic 3)
-_ANGLES = 2.0 * np.pi * np.arange(_SAMPLES) / _SAMPLES
+_REFERENCE_VANISHES, _EQUATION_VANISHES = 0, 1
+_TAIL_TEST_FRACTIONS = (0.17, 0.5, 0.83)  # where in a joint's range a free tail is tested
 
 
 # ------------------------------------------------------------------------------------------ results
@@ -95,11 +106,18 @@ class SingularCurve:
     """One curve of singular configurations.
 
     ``joints`` (k, n - 1): q_1..q_{n-1} along the curve (q_n is free, section 3); ``points`` (k, 3): the
-    matching positions of the n-th joint's origin in ``base_link`` (the Cartesian singular region).
+    matching :func:`axis_point` positions in ``base_link``. ``parameter`` names the joint swept along the
+    curve. ``free_joints`` are joints that may take any value in their range without leaving the
+    singular set (their column in ``joints`` holds the mid-range value; ``points`` do not depend on them
+    when they follow the point's link). ``dimension`` is that of the piece of the singular set the curve
+    belongs to (in q_1..q_{n-1}): 1 for a curve proper, 2 for one wire of a surface, and so on.
     """
 
     joints: np.ndarray
     points: np.ndarray
+    parameter: str
+    free_joints: tuple[str, ...] = ()
+    dimension: int = 1
 
 
 @dataclass(frozen=True)
@@ -111,11 +129,14 @@ class SingularRegions:
     """Names of the columns of every ``curve.joints`` (the arm joints but the last)."""
     free_joint: str
     """The last arm joint, whose coordinate does not affect singularity (section 3)."""
-    point_link: str
-    """Link whose frame origin (on the ``free_joint`` axis) traces ``curve.points``."""
+    point_joint: str
+    """Joint whose frame holds the traced point (joint n-1: the point is fixed in link n-1)."""
+    point_in_joint_frame: np.ndarray
+    """The traced point in that joint's frame: on the n-th axis, nearest to the (n-1)-th."""
     joint_limits: bool
-    """Whether the robot's joint limits bounded the search (else every revolute joint spans (-pi, pi])."""
+    """Whether the robot's joint limits bounded the search (else every revolute joint spans [-pi, pi])."""
     max_step: float
+    wire_spacing: float
     curves: tuple[SingularCurve, ...]
     paper_frame: PaperFrame
     frame: str = BASE_FRAME
@@ -142,9 +163,11 @@ class SingularRegions:
             "frame": self.frame,
             "joint_names": list(self.joint_names),
             "free_joint": self.free_joint,
-            "point_link": self.point_link,
+            "point_joint": self.point_joint,
+            "point_in_joint_frame": self.point_in_joint_frame.tolist(),
             "joint_limits": self.joint_limits,
             "max_step": self.max_step,
+            "wire_spacing": self.wire_spacing,
             "paper_frame": {
                 "origin": frame.origin.tolist(),
                 "axes": frame.axes.tolist(),
@@ -152,12 +175,21 @@ class SingularRegions:
                 "base_mass": frame.base_mass,
                 "offset": frame.offset,
             },
-            "curves": [{"joints": c.joints.tolist(), "points": c.points.tolist()} for c in self.curves],
+            "curves": [
+                {
+                    "parameter": c.parameter,
+                    "free_joints": list(c.free_joints),
+                    "dimension": c.dimension,
+                    "joints": c.joints.tolist(),
+                    "points": c.points.tolist(),
+                }
+                for c in self.curves
+            ],
         }
 
     @classmethod
     def from_json(cls, data: dict) -> SingularRegions:
-        """Inverse of :meth:`to_json`."""
+        """Inverse of :meth:`to_json`; ValueError on a malformed document."""
         try:
             frame = data["paper_frame"]
             width = len(data["joint_names"])
@@ -165,6 +197,9 @@ class SingularRegions:
                 SingularCurve(
                     np.asarray(c["joints"], dtype=float).reshape(-1, width),
                     np.asarray(c["points"], dtype=float).reshape(-1, 3),
+                    str(c["parameter"]),
+                    tuple(c["free_joints"]),
+                    int(c["dimension"]),
                 )
                 for c in data["curves"]
             )
@@ -172,14 +207,16 @@ class SingularRegions:
                 robot=str(data["robot"]),
                 joint_names=tuple(data["joint_names"]),
                 free_joint=str(data["free_joint"]),
-                point_link=str(data["point_link"]),
+                point_joint=str(data["point_joint"]),
+                point_in_joint_frame=np.asarray(data["point_in_joint_frame"], dtype=float).reshape(3),
                 joint_limits=bool(data["joint_limits"]),
                 max_step=float(data["max_step"]),
+                wire_spacing=float(data["wire_spacing"]),
                 curves=curves,
                 paper_frame=PaperFrame(
-                    np.asarray(frame["origin"], dtype=float),
-                    np.asarray(frame["axes"], dtype=float),
-                    np.asarray(frame["base_com"], dtype=float),
+                    np.asarray(frame["origin"], dtype=float).reshape(3),
+                    np.asarray(frame["axes"], dtype=float).reshape(3, 3),
+                    np.asarray(frame["base_com"], dtype=float).reshape(3),
                     float(frame["base_mass"]),
                     float(frame["offset"]),
                 ),
@@ -195,7 +232,7 @@ def _stack(arrays: list[np.ndarray], width: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------------- public functions
 def paper_frame(robot: FreeFloatingRobot) -> PaperFrame:
-    """The frame of section 4.3; ValueError when a_0 = 0 (B on the first joint axis) or a wheel is off-axis."""
+    """The frame of section 4.3; ValueError when a_0 = 0 (B on the first joint axis)."""
     return _ColumnModel(robot).frame
 
 
@@ -206,7 +243,7 @@ def l_matrix(robot: FreeFloatingRobot, q) -> np.ndarray:
     and C*_{j-1} the mass and centre of mass of the base, the wheels and links 1..j-1 (the paper writes
     the axis of joint j as z_{j-1}). ``q`` in ``robot.joint_names`` order; wheel angles do not matter.
     J*'s linear rows at the point of the last link coinciding with the system centre of mass equal
-    ``frame.axes.T @ L / m_TOT`` (base at the world origin) and its wheel columns are zero there.
+    ``frame.axes.T @ L / m_TOT`` (base at the world origin), and its wheel columns vanish there.
     """
     q = as_vector("q", q, robot.n)
     return _ColumnModel(robot).columns(q[: len(robot.arm_joint_names)])
@@ -218,37 +255,62 @@ def singularity_ratio(robot: FreeFloatingRobot, q) -> float:
     return float(values[-1] / values[0])
 
 
+def axis_point(robot: FreeFloatingRobot, q) -> np.ndarray:
+    """The point the Cartesian regions trace, in ``base_link``, at configuration ``q`` (robot.n).
+
+    It is the point of the n-th arm joint's axis nearest to the (n-1)-th axis (their intersection, the
+    wrist centre, for a spherical wrist; the n-th joint's origin if the axes are parallel).
+    """
+    q = as_vector("q", q, robot.n)
+    model = _ColumnModel(robot)
+    return model.axis_points(q[None, : model.n_arm - 1])[0]
+
+
 def singular_regions(
-    robot: FreeFloatingRobot, *, joint_limits: bool = True, max_step: float = DEFAULT_MAX_STEP
+    robot: FreeFloatingRobot,
+    *,
+    joint_limits: bool = True,
+    max_step: float = DEFAULT_MAX_STEP,
+    wire_spacing: float = DEFAULT_WIRE_SPACING,
 ) -> SingularRegions:
     """The singular configurations of section 4.3 as curves in joint space and in ``base_link``.
 
     ``joint_limits`` bounds every joint by the robot's limits (section 4.3's "joint limits control"),
-    otherwise revolute joints span (-pi, pi]. ``max_step`` (rad) is the largest joint-space distance
-    between consecutive points of a curve. Raises ValueError when the paper's frame does not exist
+    otherwise revolute joints span [-pi, pi]. ``max_step`` (rad) is the largest joint-space distance
+    between consecutive points of a curve; ``wire_spacing`` (rad, at least ``max_step``) that between the
+    curves drawing a two-dimensional piece. Raises ValueError when the paper's frame does not exist
     (a_0 = 0), an arm joint is not revolute, a wheel's centre of mass is off its axis, or the arm has
     fewer than 3 joints.
-
-    >>> regions = singular_regions(FreeFloatingRobot.reference("tecsas_rw"))  # doctest: +SKIP
-    >>> regions.curves[0].joints.shape[1], regions.free_joint  # doctest: +SKIP
-    (6, 'joint7')
     """
-    if not (isinstance(max_step, int | float) and math.isfinite(max_step) and 0.0 < max_step <= 0.5):
-        raise ValueError(f"max_step must be in (0, 0.5] rad, got {max_step!r}")
+    for name, value, top in (("max_step", max_step, 0.5), ("wire_spacing", wire_spacing, 1.0)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 < value <= top):
+            raise ValueError(f"{name} must be in (0, {top}] rad, got {value!r}")
+    if wire_spacing < max_step:
+        raise ValueError(f"wire_spacing ({wire_spacing}) must be at least max_step ({max_step})")
     model = _ColumnModel(robot)
     lower, upper = model.joint_ranges(joint_limits)
-    solver = _ChainSolver(model, lower, upper, float(max_step))
-    chains = solver.solve()
-    curves = tuple(SingularCurve(joints, model.last_joint_points(joints)) for joints in chains)
-    _check_singular(model, curves)
+    traced = _StratifiedChain(model, lower, upper, float(max_step), float(wire_spacing)).solve()
     names = robot.arm_joint_names
+    curves = tuple(
+        SingularCurve(
+            joints,
+            model.axis_points(joints),
+            names[parameter],
+            tuple(names[k] for k in range(tail, model.n_arm - 1)),
+            dimension,
+        )
+        for joints, parameter, tail, dimension in traced
+    )
+    _check_singular(model, curves)
     return SingularRegions(
         robot=robot.name,
         joint_names=tuple(names[:-1]),
         free_joint=names[-1],
-        point_link=robot.model.names[model.arm_joint_ids[-1]],
+        point_joint=names[-2],
+        point_in_joint_frame=model.point_in_joint_frame.copy(),
         joint_limits=bool(joint_limits),
         max_step=float(max_step),
+        wire_spacing=float(wire_spacing),
         curves=curves,
         paper_frame=model.frame,
     )
@@ -257,19 +319,17 @@ def singular_regions(
 def distance_to_singular_regions(regions: SingularRegions, point_in_base_link) -> float:
     """Distance (m) from a point (``base_link``) to the nearest Cartesian singular curve, piecewise-linear.
 
-    Meant for the current origin of the n-th joint; ``inf`` when there is no singular curve.
+    Meant for the current :func:`axis_point`; ``inf`` when there is no singular curve. A surface drawn by
+    wires ``wire_spacing`` apart is over-estimated by at most half that spacing's Cartesian image.
 
-    >>> curve = SingularCurve(np.zeros((2, 1)), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))
+    >>> curve = SingularCurve(np.zeros((2, 1)), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), "j1")
     >>> frame = PaperFrame(np.zeros(3), np.eye(3), np.zeros(3), 1.0, 1.0)
-    >>> regions = SingularRegions("r", ("j1",), "j2", "l2", True, 0.02, (curve,), frame)
+    >>> regions = SingularRegions("r", ("j1",), "j2", "j1", np.zeros(3), True, 0.02, 0.05, (curve,), frame)
     >>> distance_to_singular_regions(regions, [0.5, 3.0, 4.0])
     5.0
     """
     point = as_vector("point_in_base_link", point_in_base_link, 3)
-    best = math.inf
-    for curve in regions.curves:
-        best = min(best, _distance_to_polyline(curve.points, point))
-    return best
+    return min((_distance_to_polyline(curve.points, point) for curve in regions.curves), default=math.inf)
 
 
 def _distance_to_polyline(vertices: np.ndarray, point: np.ndarray) -> float:
@@ -311,33 +371,32 @@ class _ColumnModel:
         self.configuration = robot.full_configuration(np.zeros(robot.n), IDENTITY_POSE)
         self.arm_q_index = [model.idx_qs[j] for j in ids]
         self.arm_continuous = np.array([model.nqs[j] == 2 for j in ids])
-        self.local_axes = self._revolute_axes(ids)
-        self.total_mass = float(robot.total_mass)
+        self.local_axes = np.array([self._revolute_axis(j) for j in ids])
         self.frame = self._paper_frame()
-        self._check_wheels()
+        for name in robot.wheel_joint_names:
+            self._check_wheel(model.getJointId(name))
+        self.xz = self.frame.axes[[0, 2]]
         reach = self.frame.offset + sum(np.linalg.norm(model.jointPlacements[j].translation) for j in ids[1:])
-        self.column_scale = self.total_mass * reach
+        self.column_scale = float(robot.total_mass) * reach
         """m_TOT times a length of the arm: the size of a column, for relative tolerances (kg m)."""
+        self.point_in_joint_frame = self._axis_point_in_joint_frame()
 
-    def _revolute_axes(self, ids: list[int]) -> np.ndarray:
-        """Each arm joint's axis in its own frame, from its Pinocchio Jacobian column; revolute only."""
+    def _revolute_axis(self, joint_id: int) -> np.ndarray:
+        """A joint's axis in its own frame, from its Pinocchio Jacobian column; revolute joints only."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, self.configuration)
-        axes = []
-        for joint_id in ids:
-            column = pin.getJointJacobian(model, data, joint_id, pin.ReferenceFrame.LOCAL)[:, model.idx_vs[joint_id]]
-            if np.linalg.norm(column[:3]) > 1e-12 or abs(np.linalg.norm(column[3:]) - 1.0) > 1e-9:
-                raise ValueError(
-                    f"joint {model.names[joint_id]!r} is not revolute about an axis through its origin; "
-                    "eq. (10) and section 4.3 cover revolute arms"
-                )
-            axes.append(column[3:])
-        return np.array(axes)
+        column = pin.getJointJacobian(model, data, joint_id, pin.ReferenceFrame.LOCAL)[:, model.idx_vs[joint_id]]
+        if np.linalg.norm(column[:3]) > 1e-12 or abs(np.linalg.norm(column[3:]) - 1.0) > 1e-9:
+            raise ValueError(
+                f"joint {model.names[joint_id]!r} is not revolute about an axis through its origin; "
+                "eq. (10) and section 4.3 cover revolute joints"
+            )
+        return column[3:]
 
     def _evaluate(self, arm_q: np.ndarray):
         """Kinematics and subtree centres of mass of one arm configuration (base at the world origin)."""
         configuration = self.configuration
-        for index, continuous, angle in zip(self.arm_q_index, self.arm_continuous, arm_q, strict=True):
+        for index, continuous, angle in zip(self.arm_q_index, self.arm_continuous, arm_q, strict=False):
             if continuous:
                 configuration[index : index + 2] = (math.cos(angle), math.sin(angle))
             else:
@@ -345,52 +404,88 @@ class _ColumnModel:
         pin.centerOfMass(self.model, self.data, configuration, True)
         return self.data
 
+    def _before(self, data, k: int) -> tuple[np.ndarray, float]:
+        """(m*_{k-1} C*_{k-1}, m*_{k-1}): first moment and mass of the bodies before arm joint k (0-based)."""
+        joint_id = self.arm_joint_ids[k]
+        subtree_mass = data.mass[joint_id]
+        moment = data.mass[0] * data.com[0] - subtree_mass * data.oMi[joint_id].act(data.com[joint_id])
+        return moment, data.mass[0] - subtree_mass
+
     def _column(self, data, k: int) -> np.ndarray:
         """Column k (0-based) of L in base_link axes: m*_{k-1} z_k x (C*_{k-1} - P_k), eq. (10)."""
-        joint_id = self.arm_joint_ids[k]
-        placement = data.oMi[joint_id]
-        subtree_mass = data.mass[joint_id]
-        subtree_moment = subtree_mass * placement.act(data.com[joint_id])
-        # Bodies before joint k: everything minus the subtree beyond it (m*_{k-1} C*_{k-1}, m*_{k-1}).
-        moment_before = data.mass[0] * data.com[0] - subtree_moment
-        mass_before = data.mass[0] - subtree_mass
-        axis = placement.rotation @ self.local_axes[k]
-        return np.cross(axis, moment_before - mass_before * placement.translation)
+        placement = data.oMi[self.arm_joint_ids[k]]
+        moment, mass = self._before(data, k)
+        return np.cross(placement.rotation @ self.local_axes[k], moment - mass * placement.translation)
 
     def columns(self, arm_q: np.ndarray) -> np.ndarray:
         """L (3, n_arm) in the paper frame's axes, eq. (10)."""
         data = self._evaluate(arm_q)
         return self.frame.axes @ np.array([self._column(data, k) for k in range(self.n_arm)]).T
 
-    def column_pairs(self, arm_q_batch: np.ndarray, k: int) -> np.ndarray:
-        """(L_1k, L_3k) of column k (0-based) for each configuration of a batch, (N, 2)."""
-        axes = self.frame.axes[[0, 2]]
-        out = np.empty((len(arm_q_batch), 2))
-        for i, arm_q in enumerate(arm_q_batch):
-            out[i] = axes @ self._column(self._evaluate(arm_q), k)
-        return out
+    def _rotating_column(self, data, k: int) -> np.ndarray:
+        """(A, B, C) (3, 3) with column k+1 = A + B cos t + C sin t when q_k = t (data at q_k = 0).
 
-    def leading_pairs(self, arm_q_batch: np.ndarray, count: int) -> np.ndarray:
-        """(L_1j, L_3j) of columns 1..count (0-based) for each configuration, (N, count, 2)."""
-        axes = self.frame.axes[[0, 2]]
-        out = np.empty((len(arm_q_batch), count, 2))
-        for i, arm_q in enumerate(arm_q_batch):
+        Joint k turns the bodies beyond it by R(t) about its axis u through P_k, so with F the moment of
+        the bodies before joint k about P_k (column k = u x F) and G that of the rest about P_k, column
+        k+1 is (R z) x (F + R G) = (R z) x F + R (z x G), z the axis of joint k+1 at t = 0, and
+        R v = (u.v) u + cos t (v - (u.v) u) + sin t (u x v).
+        """
+        placement = data.oMi[self.arm_joint_ids[k]]
+        following = data.oMi[self.arm_joint_ids[k + 1]]
+        u, point = placement.rotation @ self.local_axes[k], placement.translation
+        z = following.rotation @ self.local_axes[k + 1]
+        moment_k, mass_k = self._before(data, k)
+        moment_next, mass_next = self._before(data, k + 1)
+        fixed = moment_k - mass_k * point
+        turning = (moment_next - moment_k) - (mass_next - mass_k) * point - mass_next * (following.translation - point)
+        w = np.cross(z, turning)
+        return np.array(
+            [
+                (u @ z) * np.cross(u, fixed) + (u @ w) * u,
+                np.cross(z - (u @ z) * u, fixed) + w - (u @ w) * u,
+                np.cross(np.cross(u, z), fixed) + np.cross(u, w),
+            ]
+        )
+
+    def chain_terms(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For prefixes q_0..q_{k-1} (N, k): the (L_1j, L_3j) of columns 1..k (N, k, 2) and those of A, B, C
+        of column k+1 as a function of q_k (N, 3, 2). Rows with a NaN prefix give NaN."""
+        count, k = nodes.shape
+        pairs = np.full((count, k, 2), np.nan)
+        terms = np.full((count, 3, 2), np.nan)
+        arm_q = np.zeros(self.n_arm)
+        for i in np.flatnonzero(~np.isnan(nodes).any(axis=1)):
+            arm_q[:k] = nodes[i]
             data = self._evaluate(arm_q)
-            for j in range(count):
-                out[i, j] = axes @ self._column(data, j + 1)
-        return out
+            for j in range(1, k + 1):
+                pairs[i, j - 1] = self.xz @ self._column(data, j)
+            terms[i] = self._rotating_column(data, k) @ self.xz.T
+        return pairs, terms
 
-    def last_joint_points(self, joints: np.ndarray) -> np.ndarray:
-        """Origin of the last arm joint in base_link for each (q_1..q_{n-1}) row, (k, 3)."""
+    def _axis_point_in_joint_frame(self) -> np.ndarray:
+        """On the n-th joint axis, the point nearest to the (n-1)-th axis, in joint n-1's frame."""
         last = self.arm_joint_ids[-1]
+        placement = self.model.jointPlacements[last]
+        a = self.local_axes[-2]
+        b = placement.rotation @ self.local_axes[-1]
+        p = placement.translation
+        # minimise |p + s b - r a| over s, r: s = (a.b a.p - b.p) / (1 - (a.b)^2) unless the axes are parallel
+        ab = float(a @ b)
+        if 1.0 - ab * ab < 1e-12:
+            return p.copy()
+        return p + b * ((ab * float(a @ p) - float(b @ p)) / (1.0 - ab * ab))
+
+    def axis_points(self, joints: np.ndarray) -> np.ndarray:
+        """:func:`axis_point` in base_link for each (q_1..q_{n-1}) row, (K, 3)."""
+        holder = self.arm_joint_ids[-2]
         points = np.empty((len(joints), 3))
         for i, row in enumerate(joints):
             self._evaluate(np.append(row, 0.0))
-            points[i] = self.data.oMi[last].translation
+            points[i] = self.data.oMi[holder].act(self.point_in_joint_frame)
         return points
 
     def joint_ranges(self, joint_limits: bool) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper) of q_1..q_{n-1}: the robot's limits, or (-pi, pi] where unlimited / not applied."""
+        """(lower, upper) of q_1..q_{n-1}: the robot's limits, or [-pi, pi] where unlimited / not applied."""
         n = self.n_arm
         lower = np.full(n, -math.pi)
         upper = np.full(n, math.pi)
@@ -404,8 +499,8 @@ class _ColumnModel:
         data = self._evaluate(np.zeros(self.n_arm))
         first = self.arm_joint_ids[0]
         placement = data.oMi[first]
-        base_mass = data.mass[0] - data.mass[first]
-        base_com = (data.mass[0] * data.com[0] - data.mass[first] * placement.act(data.com[first])) / base_mass
+        moment, base_mass = self._before(data, 0)
+        base_com = moment / base_mass
         z0 = placement.rotation @ self.local_axes[0]
         point = placement.translation
         origin = point + z0 * float(z0 @ (base_com - point))
@@ -420,250 +515,407 @@ class _ColumnModel:
         axes = np.array([x0, np.cross(z0, x0), z0])
         return PaperFrame(origin, axes, base_com, float(base_mass), offset)
 
-    def _check_wheels(self) -> None:
-        """Section 4.2's assumption that matters for L: each wheel's centre of mass is on its axis."""
-        model = self.model
-        for name in self.robot.wheel_joint_names:
-            joint_id = model.getJointId(name)
-            pin.computeJointJacobians(model, self.data, self.configuration)
-            axis = pin.getJointJacobian(model, self.data, joint_id, pin.ReferenceFrame.LOCAL)[3:, model.idx_vs[joint_id]]
-            com = model.inertias[joint_id].lever
-            off_axis = float(np.linalg.norm(com - axis * (axis @ com)))
-            if off_axis > WHEEL_AXIS_TOLERANCE:
-                raise ValueError(
-                    f"wheel {name!r} has its centre of mass {off_axis:.3g} m off its axis; section 4.2 (and "
-                    "the fixed B of section 4.3) assume it on the axis"
-                )
+    def _check_wheel(self, joint_id: int) -> None:
+        """Section 4.2's assumption that L needs (B fixed in the base): the wheel's centre of mass on its axis."""
+        axis = self._revolute_axis(joint_id)
+        com = self.model.inertias[joint_id].lever
+        off_axis = float(np.linalg.norm(com - axis * (axis @ com)))
+        if off_axis > WHEEL_AXIS_TOLERANCE:
+            raise ValueError(
+                f"wheel {self.model.names[joint_id]!r} has its centre of mass {off_axis:.3g} m off its axis; "
+                "section 4.2 (and the fixed B of section 4.3) assume it on the axis"
+            )
 
 
-# ----------------------------------------------------------------------- degree-2 trigonometric roots
-def _trig_coefficients(samples: np.ndarray) -> np.ndarray:
-    """(N, 5) coefficients [c0, c1, s1, c2, s2] of c0 + c1 cos t + s1 sin t + c2 cos 2t + s2 sin 2t
-    from its values at the 8 angles ``_ANGLES`` (N, 8), by the discrete Fourier transform."""
-    spectrum = np.fft.rfft(samples, axis=1) / _SAMPLES
-    return np.stack(
-        [
-            spectrum[:, 0].real,
-            2.0 * spectrum[:, 1].real,
-            -2.0 * spectrum[:, 1].imag,
-            2.0 * spectrum[:, 2].real,
-            -2.0 * spectrum[:, 2].imag,
-        ],
-        axis=1,
-    )
+# ------------------------------------------------------------------------------ one step of the chain
+@dataclass(frozen=True)
+class _Level:
+    """Eqs. (11)-(12) for joint k over a batch of prefixes q_0..q_{k-1}."""
+
+    pairs: np.ndarray  # (N, k, 2): columns 1..k, the candidates for the reference
+    coefficients: np.ndarray  # (N, 3): a, b, c of a + b cos q_k + c sin q_k = 0 (unit reference, / scale)
+    roots: np.ndarray  # (N, 2): the roots labelled +arccos and -arccos, within the range, else NaN
+    free: np.ndarray  # (N,): q_k unconstrained
+    measure: np.ndarray  # (N,): zero exactly where free (for finding such points), NaN for a NaN prefix
+    kind: np.ndarray  # (N,): which of _REFERENCE_VANISHES / _EQUATION_VANISHES the measure follows
 
 
-def _trig_value(coefficients: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    c0, c1, s1, c2, s2 = coefficients
-    return c0 + c1 * np.cos(angles) + s1 * np.sin(angles) + c2 * np.cos(2 * angles) + s2 * np.sin(2 * angles)
+def _solve_level(model: _ColumnModel, nodes: np.ndarray, lower: float, upper: float) -> _Level:
+    pairs, terms = model.chain_terms(nodes)
+    count, k = nodes.shape
+    scale = model.column_scale
+    norms = np.linalg.norm(pairs, axis=2)
+    largest = np.argmax(np.nan_to_num(norms, nan=-1.0), axis=1)
+    rows = np.arange(count)
+    reference = pairs[rows, largest]
+    reference_norm = norms[rows, largest]
+    unit = reference / np.where(reference_norm > 0.0, reference_norm, 1.0)[:, None]
+    coefficients = (unit[:, None, 0] * terms[:, :, 1] - unit[:, None, 1] * terms[:, :, 0]) / scale
+    reference_measure = np.sqrt(np.einsum("ijk,ijk->i", pairs, pairs)) / scale
+    equation_measure = np.abs(coefficients).max(axis=1)
+    has_reference = reference_norm > FREE_TOLERANCE * scale
+    equation_measure = np.where(has_reference, equation_measure, np.inf)
+    with np.errstate(invalid="ignore"):
+        free = (~has_reference | (equation_measure <= FREE_TOLERANCE)) & ~np.isnan(reference_norm)
+        kind = np.where(reference_measure <= equation_measure, _REFERENCE_VANISHES, _EQUATION_VANISHES)
+        measure = np.minimum(reference_measure, equation_measure)
+    a, b, c = coefficients.T
+    radius = np.hypot(b, c)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        real = ~free & (np.abs(a) <= radius) & (radius > 0.0)
+        spread = np.arccos(np.clip(-a / np.where(radius > 0.0, radius, 1.0), -1.0, 1.0))
+    centre = np.arctan2(c, b)
+    roots = np.stack([_wrap(centre + spread), _wrap(centre - spread)], axis=1)
+    inside = real[:, None] & (roots >= lower) & (roots <= upper)
+    return _Level(pairs, coefficients, np.where(inside, roots, np.nan), free, measure, kind)
 
 
-def _trig_slope(coefficients: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    _, c1, s1, c2, s2 = coefficients
-    return -c1 * np.sin(angles) + s1 * np.cos(angles) - 2 * c2 * np.sin(2 * angles) + 2 * s2 * np.cos(2 * angles)
-
-
-def _trig_roots(coefficients: np.ndarray, lower: float, upper: float) -> np.ndarray:
-    """All real roots in [lower, upper] of one degree-2 trigonometric polynomial (coefficients (5,)).
-
-    With z = exp(i t), z^2 g(t) = A2 z^4 + A1 z^3 + c0 z^2 + conj(A1) z + conj(A2), A_k = (c_k - i s_k) / 2;
-    real roots are its roots on the unit circle, all found by numpy's companion-matrix eigenvalues.
-    The caller handles the identically-zero polynomial.
-    """
-    c0, c1, s1, c2, s2 = coefficients
-    a1, a2 = complex(c1, -s1) / 2, complex(c2, -s2) / 2
-    polynomial = np.trim_zeros(np.array([a2, a1, c0, a1.conjugate(), a2.conjugate()]), "f")
-    size = np.abs(coefficients).max()
-    while len(polynomial) > 1 and abs(polynomial[0]) <= 1e-13 * size:
-        polynomial = polynomial[1:]
-    if len(polynomial) < 2:
-        return np.zeros(0)
-    roots = np.roots(polynomial)
-    angles = np.angle(roots[np.abs(np.abs(roots) - 1.0) < UNIT_CIRCLE_TOLERANCE])
-    for _ in range(3):  # Newton polish; near a double root the slope vanishes and the angle stays
-        slope = _trig_slope(coefficients, angles)
-        steep = np.abs(slope) > 1e-6 * size
-        angles[steep] -= _trig_value(coefficients, angles[steep]) / slope[steep]
-    # A joint range may extend past +-pi only for continuous joints, which use (-pi, pi] anyway.
-    return angles[(angles >= lower) & (angles <= upper)]
+def _wrap(angles: np.ndarray) -> np.ndarray:
+    return np.pi - np.mod(np.pi - angles, 2.0 * np.pi)
 
 
 # ------------------------------------------------------------------------------------ the iteration
+_Spec = tuple  # ("free", value, variable) or ("root", label)
+
+
 @dataclass(frozen=True)
 class _Family:
-    """Configurations whose first ``len(prefix)`` joints are fixed, columns 2..len(prefix)+1 of L being
-    zero, so the next joint is free: the parameter of the family."""
+    """Joints 0..k-1 fixed by ``specs`` (a free value, ``variable`` if the piece extends along it, or a
+    labelled root), joint k swept, every deeper joint a labelled root."""
 
-    prefix: tuple[float, ...]
+    specs: tuple[_Spec, ...]
+
+    @property
+    def level(self) -> int:
+        return len(self.specs)
+
+    @property
+    def variables(self) -> list[int]:
+        return [k for k, spec in enumerate(self.specs) if spec[0] == "free" and spec[2]]
 
 
-class _ChainSolver:
-    """Section 4.3's iteration over the families of the singular set (see the module docstring)."""
+@dataclass
+class _Sweep:
+    """A family's samples: parameter values (T,), configurations (T, P, depth) per label path (NaN where
+    none), the free tail's first joint per (T, P) (depth if none), and per deeper chain node
+    (T, nodes): measure, kind and free (node i of deeper level l, path prefix j: index 2^l - 1 + j)."""
 
-    def __init__(self, model: _ColumnModel, lower: np.ndarray, upper: np.ndarray, max_step: float):
+    t: np.ndarray
+    configurations: np.ndarray
+    tails: np.ndarray
+    measure: np.ndarray
+    kind: np.ndarray
+    free: np.ndarray
+    wire: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+class _StratifiedChain:
+    """Section 4.3's iteration, over all pieces of the singular set (see the module docstring)."""
+
+    def __init__(self, model: _ColumnModel, lower: np.ndarray, upper: np.ndarray, max_step: float, wire: float):
         self.model = model
         self.lower = lower
         self.upper = upper
         self.max_step = max_step
+        self.wire_spacing = wire
         self.depth = model.n_arm - 1  # q_1..q_{n-1}
-        self.zero = ZERO_COLUMN_TOLERANCE * model.column_scale
+        self.middle = (lower + upper) / 2
 
-    def solve(self) -> list[np.ndarray]:
-        families = [_Family(())]
-        seen = set()
-        chains = []
-        while families:
-            family = families.pop()
-            key = tuple(round(value, 9) for value in family.prefix)
-            if key in seen:
+    def solve(self) -> list[tuple[np.ndarray, int, int, int]]:
+        """(joints (k, depth), swept joint, first free-tail joint (depth if none), dimension) per curve."""
+        pending = [_Family(())]
+        seen: set = set()
+        curves: list[tuple[np.ndarray, int, int, int]] = []
+        tail_points: dict[tuple, list[np.ndarray]] = {}
+        while pending:
+            family = pending.pop()
+            anchor = self._prefix(family.specs)
+            key = (family.level, *np.round(anchor, 7).tolist()) if anchor is not None else None
+            if key is None or key in seen:
                 continue
             seen.add(key)
-            chains += self._trace(family)
-            if len(family.prefix) + 1 < self.depth:
-                families += self._special_points(family)
-        return chains
+            sweep = self._sweep(family, anchor)
+            curves += self._curves(family, sweep)
+            spawned, tails = self._spawn(family, sweep)
+            pending += spawned
+            for group, joints in tails:
+                tail_points.setdefault(group, []).append(joints)
+        for (tail, dimension, parameter), points in tail_points.items():
+            for chain in _chain_points(np.array(points), 2.0 * self.wire_spacing):
+                curves.append((chain, parameter, tail, dimension))
+        return curves
 
-    # -- one level of the chain, batched over nodes
-    def _extend(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """All singular continuations of a batch of prefixes (N, k) by one joint: (M, k + 1) and the
-        index of each one's prefix.
+    # -- evaluating the chain
+    def _level(self, nodes: np.ndarray) -> _Level:
+        k = nodes.shape[1]
+        return _solve_level(self.model, nodes, self.lower[k], self.upper[k])
 
-        For a prefix q_1..q_k the next joint q_{k+1} solves det(r, x_{k+2}(q_{k+1})) = 0 within its range,
-        r the largest of the columns x_2..x_{k+1} (eqs. (11)-(12)). A prefix without any non-zero column
-        (a free family's own special point, hit by a sample) yields nothing here.
-        """
-        count, k = nodes.shape
-        model = self.model
-        padded = np.zeros((count, _SAMPLES, model.n_arm))
-        padded[:, :, :k] = nodes[:, None, :]
-        padded[:, :, k] = _ANGLES
-        pairs = model.column_pairs(padded.reshape(-1, model.n_arm), k + 1).reshape(count, _SAMPLES, 2)
-        leading = model.leading_pairs(padded[:, 0], k)  # columns 1..k (0-based) do not depend on q_{k+1}
-        norms = np.linalg.norm(leading, axis=2)
-        largest = np.argmax(norms, axis=1)
-        reference = leading[np.arange(count), largest]
-        reference_norm = norms[np.arange(count), largest]
-        usable = reference_norm > self.zero
-        unit = reference / np.where(usable, reference_norm, 1.0)[:, None]
-        determinant = (unit[:, None, 0] * pairs[:, :, 1] - unit[:, None, 1] * pairs[:, :, 0]) / model.column_scale
-        coefficients = _trig_coefficients(determinant)
-        children, parents = [], []
-        for i in np.flatnonzero(usable):
-            if np.abs(coefficients[i]).max() <= ZERO_COLUMN_TOLERANCE:
-                raise RuntimeError(
-                    f"eq. (12) vanishes identically in joint {k + 1} at {nodes[i].tolist()}: the singular set "
-                    "has a two-dimensional piece there, which this tracer does not handle"
-                )
-            for angle in _trig_roots(coefficients[i], self.lower[k], self.upper[k]):
-                children.append((*nodes[i], angle))
-                parents.append(i)
-        return np.array(children).reshape(-1, k + 1), np.array(parents, dtype=int)
+    def _prefix(self, specs: tuple[_Spec, ...]) -> np.ndarray | None:
+        """Joint values fixed by ``specs`` (roots computed), or None if a root does not exist."""
+        values = np.zeros((1, 0))
+        for spec in specs:
+            value = spec[1] if spec[0] == "free" else self._level(values).roots[0, spec[1]]
+            if not math.isfinite(value):
+                return None
+            values = np.append(values, [[value]], axis=1)
+        return values[0]
 
-    def _solutions(self, family: _Family, parameters: np.ndarray) -> list[np.ndarray]:
-        """Full singular configurations (q_1..q_{n-1}) of a family at each parameter value."""
-        nodes = np.column_stack([np.tile(family.prefix, (len(parameters), 1)), parameters])
-        owner = np.arange(len(parameters))
-        for _ in range(len(family.prefix) + 1, self.depth):
-            if len(nodes) == 0:
-                break
-            nodes, parents = self._extend(nodes)
-            owner = owner[parents]
-        if nodes.shape[1] != self.depth:
-            nodes, owner = np.zeros((0, self.depth)), np.zeros(0, dtype=int)
-        return [nodes[owner == index] for index in range(len(parameters))]
+    def _tail_start(self, prefix: np.ndarray) -> int:
+        """Joint from which every remaining joint is free at ``prefix`` (whose next joint is free), or depth."""
+        k = len(prefix)
+        if k + 1 == self.depth:
+            return k
+        trials = self.lower[k] + np.array(_TAIL_TEST_FRACTIONS) * (self.upper[k] - self.lower[k])
+        for value in trials:
+            following = np.append(prefix, value)
+            if not self._level(following[None, :]).free[0] or self._tail_start(following) != k + 1:
+                return self.depth
+        return k
 
-    # -- sweeping a family and linking its solutions into curves
-    def _trace(self, family: _Family) -> list[np.ndarray]:
-        k = len(family.prefix)
+    def _solve_at(self, family: _Family, anchor: np.ndarray, t: np.ndarray) -> _Sweep:
+        count = len(t)
+        nodes = np.column_stack([np.tile(anchor, (count, 1)), t])
+        tails = np.full(count, self.depth)
+        measures, kinds, frees = [], [], []
+        for _ in range(family.level + 1, self.depth):
+            level = self._level(nodes)
+            measures.append(level.measure)
+            kinds.append(level.kind)
+            frees.append(level.free)
+            roots = level.roots.copy()
+            tail_here = np.zeros(len(nodes), dtype=bool)
+            for i in np.flatnonzero(level.free):
+                if tails[i] == self.depth and self._tail_start(nodes[i]) == nodes.shape[1]:
+                    tail_here[i] = True
+            # A free tail continues along label 0 with mid-range values; labels of a free joint are void.
+            roots[tail_here, 0] = self.middle[nodes.shape[1]]
+            carried = tails < self.depth
+            roots[carried, 0] = np.where(np.isnan(nodes[carried, -1]), np.nan, self.middle[nodes.shape[1]])
+            roots[carried, 1] = np.nan
+            tails = np.where(tail_here, nodes.shape[1], tails)
+            nodes = np.column_stack([np.repeat(nodes, 2, axis=0), roots.ravel()])
+            tails = np.repeat(tails, 2)
+            tails[1::2] = np.where(tails[1::2] < self.depth, self.depth, tails[1::2])
+        paths = len(nodes) // count
+        shape = (count, -1)
+        stack = (lambda arrays, fill: np.concatenate([a.reshape(shape) for a in arrays], axis=1)) if measures else None
+        return _Sweep(
+            t=np.asarray(t, dtype=float),
+            configurations=nodes.reshape(count, paths, self.depth),
+            tails=tails.reshape(count, paths),
+            measure=stack(measures, np.nan) if stack else np.zeros((count, 0)),
+            kind=stack(kinds, 0) if stack else np.zeros((count, 0), dtype=int),
+            free=stack(frees, False) if stack else np.zeros((count, 0), dtype=bool),
+        )
+
+    # -- sweeping a family
+    def _sweep(self, family: _Family, anchor: np.ndarray) -> _Sweep:
+        k = family.level
         lower, upper = self.lower[k], self.upper[k]
-        count = max(2, math.ceil((upper - lower) / self.max_step) + 1)
-        parameters = list(np.linspace(lower, upper, count))
-        solutions = dict(zip(parameters, self._solutions(family, np.array(parameters)), strict=True))
-        pending = list(zip(parameters[:-1], parameters[1:], strict=True))
-        while pending:
-            split = [(a, b) for a, b in pending if b - a > MIN_PARAMETER_STEP and self._needs_split(solutions[a], solutions[b])]
-            middles = np.array([(a + b) / 2 for a, b in split])
-            solutions.update(zip(middles.tolist(), self._solutions(family, middles), strict=True))
-            pending = [pair for (a, b), m in zip(split, middles.tolist(), strict=True) for pair in ((a, m), (m, b))]
-        ordered = sorted(solutions)
-        return _link([solutions[t] for t in ordered], self.max_step)
+        per_wire = max(1, math.ceil(self.wire_spacing / self.max_step))
+        step = self.wire_spacing / per_wire
+        count = max(2, math.floor((upper - lower) / step + 1e-9) + 1)
+        t = lower + step * np.arange(count)
+        wire = np.arange(count) % per_wire == 0
+        if upper - t[-1] > 1e-12:
+            t, wire = np.append(t, upper), np.append(wire, False)
+        sweep = self._solve_at(family, anchor, t)
+        sweep.wire = wire
+        while True:
+            order = np.argsort(sweep.t)
+            sweep = _take(sweep, order)
+            middles = self._splits(sweep)
+            if not len(middles):
+                return sweep
+            extra = self._solve_at(family, anchor, middles)
+            extra.wire = np.zeros(len(middles), dtype=bool)
+            sweep = _concatenate(sweep, extra)
 
-    def _needs_split(self, first: np.ndarray, second: np.ndarray) -> bool:
-        if len(first) != len(second):
-            return True
-        if len(first) == 0:
-            return False
-        rows, cols = linear_sum_assignment(_distances(first, second))
-        return bool(np.linalg.norm(first[rows] - second[cols], axis=1).max() > self.max_step)
+    def _splits(self, sweep: _Sweep) -> np.ndarray:
+        """Midpoints of the intervals to halve: a branch appears or vanishes, or moves too far."""
+        gaps = np.diff(sweep.t)
+        valid = ~np.isnan(sweep.configurations[:, :, 0])
+        moved = np.linalg.norm(np.diff(sweep.configurations, axis=0), axis=2)
+        with np.errstate(invalid="ignore"):
+            too_far = np.nan_to_num(moved, nan=0.0).max(axis=1, initial=0.0) > self.max_step
+        changed = (valid[1:] != valid[:-1]).any(axis=1) & (gaps > self.max_step / 4)
+        split = (too_far | changed) & (gaps > MIN_PARAMETER_STEP)
+        return (sweep.t[:-1][split] + sweep.t[1:][split]) / 2
 
-    # -- where the next column vanishes too: the start of a new free family
-    def _special_points(self, family: _Family) -> list[_Family]:
-        """Parameter values t of a family where column x_{k+2} vanishes as well (k = len(prefix))."""
-        k = len(family.prefix)
-        model = self.model
-        padded = np.zeros((_SAMPLES, model.n_arm))
-        padded[:, :k] = family.prefix
-        padded[:, k] = _ANGLES
-        pairs = model.column_pairs(padded, k + 1) / model.column_scale
-        coefficients = _trig_coefficients(pairs.T)
-        sizes = np.abs(coefficients).max(axis=1)
-        if sizes.max() <= ZERO_COLUMN_TOLERANCE:
-            raise RuntimeError(
-                f"column {k + 2} of L vanishes for every q_{k + 1} at {list(family.prefix)}: the singular set has "
-                "a two-dimensional piece there, which this tracer does not handle"
+    def _curves(self, family: _Family, sweep: _Sweep) -> list[tuple[np.ndarray, int, int, int]]:
+        dimension_base = 1 + len(family.variables)
+        curves = []
+        for path in range(sweep.configurations.shape[1]):
+            points = sweep.configurations[:, path]
+            tails = sweep.tails[:, path]
+            valid = ~np.isnan(points[:, 0])
+            breaks = np.flatnonzero(
+                ~valid[1:] | ~valid[:-1] | (tails[1:] != tails[:-1])
+                | (np.linalg.norm(np.diff(points, axis=0), axis=1) > self.max_step)
             )
-        primary = int(np.argmax(sizes))
-        candidates = _trig_roots(coefficients[primary], self.lower[k], self.upper[k])
-        other = coefficients[1 - primary]
-        zeros = [t for t in candidates if abs(_trig_value(other, np.array(t))) <= ZERO_COLUMN_TOLERANCE]
-        return [_Family((*family.prefix, float(t))) for t in zeros]
+            starts = np.concatenate([[0], breaks + 1])
+            ends = np.concatenate([breaks + 1, [len(points)]])
+            for start, end in zip(starts, ends, strict=True):
+                if valid[start]:
+                    tail = int(tails[start])
+                    curves.append((points[start:end], family.level, tail, dimension_base + self.depth - tail))
+        return _join_ends(curves, self.max_step)
+
+    # -- where deeper joints become free: new families and free tails
+    def _spawn(self, family: _Family, sweep: _Sweep) -> tuple[list[_Family], list[tuple[tuple, np.ndarray]]]:
+        spawned: list[_Family] = []
+        tails: list[tuple[tuple, np.ndarray]] = []
+        for node in range(sweep.measure.shape[1]):
+            depth_index = int(math.log2(node + 1))
+            level = family.level + 1 + depth_index
+            labels = _labels(node - (2**depth_index - 1), depth_index)
+            free = sweep.free[:, node]
+            runs = _runs(free)
+            for start, end in runs:
+                long_run = end - start >= 3
+                for i in range(start, end):
+                    if long_run and not sweep.wire[i]:
+                        continue
+                    specs = (*family.specs, ("free", float(sweep.t[i]), long_run), *(("root", b) for b in labels))
+                    if not long_run:
+                        specs = _pinned(specs)
+                    self._new_piece(family, specs, level, spawned, tails)
+            for i in self._candidates(family, sweep, node):
+                specs = self._refine(family, sweep, node, i, labels, level)
+                if specs is not None:
+                    self._new_piece(family, specs, level, spawned, tails)
+        return spawned, tails
+
+    def _new_piece(self, family, specs, level, spawned, tails) -> None:
+        """A point where joint ``level`` is free: a free tail to report, or a new family to sweep."""
+        prefix = self._prefix(specs)
+        if prefix is None or np.isnan(prefix).any():
+            return
+        if self._tail_start(prefix) == level:
+            joints = np.concatenate([prefix, self.middle[level:]])
+            variables = sum(1 for spec in specs if spec[0] == "free" and spec[2])
+            parameter = max((k for k, s in enumerate(specs) if s[0] == "free" and s[2]), default=family.level)
+            tails.append(((level, variables + self.depth - level, parameter), joints))
+        else:
+            spawned.append(_Family(specs))
+
+    def _candidates(self, family: _Family, sweep: _Sweep, node: int) -> list[int]:
+        """Samples where the node's measure has a local minimum that may hide a zero nearby."""
+        measure = sweep.measure[:, node]
+        free = sweep.free[:, node]
+        spread = self.wire_spacing if family.variables else None
+        found = []
+        count = len(measure)
+        for i in range(count):
+            value = measure[i]
+            if not math.isfinite(value) or free[i]:
+                continue
+            neighbours = [measure[j] for j in (i - 1, i + 1) if 0 <= j < count and math.isfinite(measure[j])]
+            if any(other < value for other in neighbours):
+                continue
+            window = [j for j in range(max(0, i - 4), min(count, i + 5)) if j != i and math.isfinite(measure[j])]
+            slope = max((abs(measure[j] - value) / abs(sweep.t[j] - sweep.t[i]) for j in window), default=0.0)
+            reach = spread if spread is not None else 2.0 * max(
+                (abs(sweep.t[j] - sweep.t[i]) for j in (i - 1, i + 1) if 0 <= j < count), default=self.max_step
+            )
+            if value <= 2.0 * slope * reach:
+                found.append(i)
+        return found
+
+    def _refine(self, family, sweep, node, index, labels, level) -> tuple[_Spec, ...] | None:
+        """Least squares on the family's free coordinates for a zero of a node's measure; pinned specs."""
+        variables = family.variables
+        kind = int(sweep.kind[index, node])
+        start = np.array([family.specs[k][1] for k in variables] + [sweep.t[index]])
+        lower = np.array([self.lower[k] for k in variables] + [self.lower[family.level]])
+        upper = np.array([self.upper[k] for k in variables] + [self.upper[family.level]])
+        inner = 1e-9 * (upper - lower)
+        start = np.clip(start, lower + inner, upper - inner)
+
+        def specs_at(x: np.ndarray) -> tuple[_Spec, ...]:
+            specs = list(family.specs)
+            for k, value in zip(variables, x[:-1], strict=True):
+                specs[k] = ("free", float(value), False)
+            return _pinned((*specs, ("free", float(x[-1]), False), *(("root", b) for b in labels)))
+
+        def residual(x: np.ndarray) -> np.ndarray:
+            prefix = self._prefix(specs_at(x))
+            size = 2 * level if kind == _REFERENCE_VANISHES else 3
+            if prefix is None:
+                return np.ones(size)
+            result = self._level(prefix[None, :])
+            if kind == _REFERENCE_VANISHES:
+                return result.pairs[0].ravel() / self.model.column_scale
+            return result.coefficients[0]
+
+        solution = least_squares(residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        specs = specs_at(solution.x)
+        prefix = self._prefix(specs)
+        if prefix is None or not self._level(prefix[None, :]).free[0]:
+            return None
+        return specs
 
 
-def _distances(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(first[:, None, :] - second[None, :, :], axis=2)
+def _pinned(specs: tuple[_Spec, ...]) -> tuple[_Spec, ...]:
+    return tuple(("free", spec[1], False) if spec[0] == "free" else spec for spec in specs)
 
 
-def _link(samples: list[np.ndarray], max_step: float) -> list[np.ndarray]:
-    """Chain the solutions of consecutive parameter samples into curves (each a (k, d) array)."""
-    chains: list[list[np.ndarray]] = []
-    open_chains: dict[int, int] = {}  # index of a solution in the previous sample -> chain number
-    previous = np.zeros((0, 0))
-    for current in samples:
-        links: dict[int, int] = {}
-        if len(previous) and len(current):
-            rows, cols = linear_sum_assignment(_distances(previous, current))
-            for row, col in zip(rows, cols, strict=True):
-                if np.linalg.norm(previous[row] - current[col]) <= max_step:
-                    links[col] = open_chains[row]
-        next_open = {}
-        for index, solution in enumerate(current):
-            chain = links.get(index)
-            if chain is None:
-                chain = len(chains)
-                chains.append([])
-            chains[chain].append(solution)
-            next_open[index] = chain
-        open_chains, previous = next_open, current
-    return _join_folds([np.array(chain) for chain in chains], max_step)
+def _labels(index: int, length: int) -> list[int]:
+    """Root labels (0 or 1) of a path prefix, first deeper joint first."""
+    return [(index >> (length - 1 - i)) & 1 for i in range(length)]
 
 
-def _join_folds(chains: list[np.ndarray], max_step: float) -> list[np.ndarray]:
-    """Join curves whose ends meet (two branches of one curve ending together at a fold)."""
-    chains = list(chains)
-    while True:
-        ends = [(i, side, chain[0 if side == 0 else -1]) for i, chain in enumerate(chains) for side in (0, 1)]
-        best = None
-        for a in range(len(ends)):
-            for b in range(a + 1, len(ends)):
-                if ends[a][0] == ends[b][0]:
-                    continue
-                distance = float(np.linalg.norm(ends[a][2] - ends[b][2]))
-                if distance <= max_step and (best is None or distance < best[0]):
-                    best = (distance, ends[a], ends[b])
-        if best is None:
-            return chains
-        _, (i, side_i, _), (j, side_j, _) = best
-        first = chains[i] if side_i == 1 else chains[i][::-1]
-        second = chains[j] if side_j == 0 else chains[j][::-1]
-        chains[i] = np.concatenate([first, second])
-        del chains[j]
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) of each run of True."""
+    padded = np.concatenate([[False], flags, [False]])
+    edges = np.flatnonzero(padded[1:] != padded[:-1])
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def _take(sweep: _Sweep, order: np.ndarray) -> _Sweep:
+    return _Sweep(
+        sweep.t[order],
+        sweep.configurations[order],
+        sweep.tails[order],
+        sweep.measure[order],
+        sweep.kind[order],
+        sweep.free[order],
+        sweep.wire[order],
+    )
+
+
+def _concatenate(first: _Sweep, second: _Sweep) -> _Sweep:
+    return _Sweep(
+        *(
+            np.concatenate([getattr(first, name), getattr(second, name)])
+            for name in ("t", "configurations", "tails", "measure", "kind", "free", "wire")
+        )
+    )
+
+
+def _join_ends(curves: list[tuple], max_step: float) -> list[tuple]:
+    """Join curves of one kind whose ends meet (two branches ending together at a fold)."""
+    curves = list(curves)
+    while len(curves) > 1:
+        ends = np.array([c[0][side] for c in curves for side in (0, -1)])
+        owner = np.repeat(np.arange(len(curves)), 2)
+        distance = np.linalg.norm(ends[:, None] - ends[None, :], axis=2)
+        same = (owner[:, None] == owner[None, :]) | ~np.array(
+            [[curves[i][1:] == curves[j][1:] for j in owner] for i in owner]
+        )
+        distance[same] = np.inf
+        a, b = np.unravel_index(np.argmin(distance), distance.shape)
+        if distance[a, b] > max_step:
+            break
+        i, j = owner[a], owner[b]
+        first = curves[i][0] if a % 2 == 1 else curves[i][0][::-1]
+        second = curves[j][0] if b % 2 == 0 else curves[j][0][::-1]
+        curves[i] = (np.concatenate([first, second]), *curves[i][1:])
+        del curves[j]
+    return curves
+
+
+def _chain_points(points: np.ndarray, reach: float) -> list[np.ndarray]:
+    """Order isolated points into polylines by repeatedly joining nearest ends closer than ``reach``."""
+    joined = _join_ends([(point[None, :], 0) for point in points], reach)
+    return [curve[0] for curve in joined]

@@ -30,6 +30,7 @@ from ff_teleop.tracking import (
     rotate_twist,
     tracking_gain,
     transfer_twist,
+    twist_in_frame_axes,
 )
 
 __all__ = [
@@ -55,4 +56,5 @@ __all__ = [
     "rotate_twist",
     "tracking_gain",
     "transfer_twist",
+    "twist_in_frame_axes",
 ]

@@ -207,7 +207,8 @@ class ResolverConfig:
     direction, so gains that move the arm usefully somewhere saturate the rates elsewhere; capped,
     they never slow the operator's command by more than this share. Scaling φ keeps it eq. (3)."""
     max_joint_rate: float | tuple[float, ...] = math.radians(5.0)
-    """Joint rate limit, rad/s, scalar or per joint; the robot's own velocity limits apply too."""
+    """Joint rate limit, rad/s: one value for every arm joint (reaction wheels keep the robot's own
+    limit) or one per joint; the robot's velocity limits apply too, whichever is lower."""
     joint_margin: float | tuple[float, ...] = math.radians(5.0)
     """Width (rad) of the band inside each position limit where a joint may only move outwards."""
     damping_threshold: float = 0.02
@@ -370,10 +371,12 @@ class Resolver:
         self.config = config = config or ResolverConfig()
         self.target = target
         n = robot.n
-        own_limit = _per_joint("max_joint_rate", config.max_joint_rate, n, positive=True)
         robot_limit = np.where(
             np.isfinite(robot.velocity_limits) & (robot.velocity_limits > 0), robot.velocity_limits, np.inf
         )
+        own_limit = _per_joint("max_joint_rate", config.max_joint_rate, n, positive=True)
+        if np.ndim(config.max_joint_rate) == 0:  # a single value is the arm's limit; wheels keep their own
+            own_limit[len(robot.arm_joint_names) :] = np.inf
         self.rate_limits = np.minimum(own_limit, robot_limit)
         self._inverse_rate_limits = 1.0 / self.rate_limits
         margin = _per_joint("joint_margin", config.joint_margin, n, positive=False)

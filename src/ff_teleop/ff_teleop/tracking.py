@@ -116,6 +116,12 @@ def rotate_twist(twist: np.ndarray, frame_quaternion: np.ndarray) -> np.ndarray:
     return np.concatenate((rotation @ twist[:3], rotation @ twist[3:]))
 
 
+def twist_in_frame_axes(twist: np.ndarray, frame_quaternion: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`rotate_twist`: a world-axes twist in the axes of a frame (quaternion x y z w)."""
+    rotation = pin.Quaternion(frame_quaternion).matrix()
+    return np.concatenate((rotation.T @ twist[:3], rotation.T @ twist[3:]))
+
+
 def compose_motion(
     frame_pose: np.ndarray, frame_twist: np.ndarray, relative_pose: np.ndarray, relative_twist: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

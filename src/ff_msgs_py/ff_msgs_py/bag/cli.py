@@ -129,7 +129,10 @@ def _play(args) -> int:
     except ValueError as error:
         return _fail("play", error)
     with reader:
-        player.run(reader, options, stop_on_signals())
+        try:
+            player.run(reader, options, stop_on_signals())
+        except ValueError as error:  # e.g. a recorded type that is not installed here
+            return _fail("play", error)
     return 0
 
 

@@ -80,7 +80,10 @@ class Recorder:
             if len(types) > 1:
                 self._report_conflict(name, ",".join(types), f"has several types ({', '.join(types)})")
                 continue
-            self._subscribe(name, types[0])
+            try:
+                self._subscribe(name, types[0])
+            except ValueError as error:  # e.g. a type whose package is not installed here
+                self._report_conflict(name, types[0], f"cannot be recorded ({error})")
 
     def drain(self) -> int:
         """Write every message already received but not yet taken; returns how many."""
@@ -92,6 +95,7 @@ class Recorder:
         ]
         if not publishers:
             return  # only subscribers so far: the offered QoS is not known until a publisher appears
+        msg_class = message_class(type_name)
         offers = [qos_from_rclpy(info.qos_profile) for info in publishers]
         if len({offer.reliability for offer in offers}) > 1:
             self.report(f"ff record: publishers of {name} differ in reliability; recording it best effort")
@@ -100,7 +104,7 @@ class Recorder:
             type_hash = type_description_hash(type_name)
         channel_id = self.writer.add_topic(name, type_name, offers, type_hash)
         subscription = self.node.create_subscription(
-            message_class(type_name),
+            msg_class,
             name,
             self._callback(name, channel_id),
             qos_to_rclpy(subscription_for_offers(offers, SUBSCRIPTION_DEPTH)),

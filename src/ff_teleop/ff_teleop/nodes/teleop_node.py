@@ -1,0 +1,278 @@
+"""teleop_node (node ``ff_teleop``): operator Twist commands become joint-rate commands for the free-floating arm.
+
+Subscribes ``~/twist_cmds`` (geometry_msgs/TwistStamped, ``header.frame_id`` ``world`` or ``ee``),
+``~/twist_cmds_unstamped`` (geometry_msgs/Twist, frame by the ``unstamped_frame`` parameter),
+``joint_states``, ``base_pose``, ``target_pose``, ``target_twist``. Every 1/publish_rate s it publishes
+``joint_velocity_commands`` (std_msgs/Float64MultiArray, robot.joint_names order) and ``~/status``
+(ff_msgs/TeleopStatus). Services: ``~/set_mode`` (ff_msgs/srv/SetTeleopMode: jog or track) and
+``~/pause`` (std_srvs/SetBool).
+
+The maths is ff_teleop.resolver / ff_teleop.tracking; this node only keeps the latest inputs, decides
+which of them are usable, and translates. Safety rules, in order of precedence each cycle:
+paused → zero rates; joint states or base pose missing or older than ``state_timeout`` → zero rates
+(halt: the arm's state is unknown); the last command invalid (NaN/Inf, unknown frame) → zero rates;
+the last command older than ``incoming_command_timeout`` → rates ramp from their last value to zero
+over ``stop_time`` (smooth rest); otherwise the resolver's rates. In tracking mode the operator's twist
+is relative to the target's docking frame and (13) keeps the end-effector on that moving frame.
+"""
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool
+
+from ff_kinematics import TargetSatellite
+from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_msgs.msg import TeleopStatus
+from ff_msgs.srv import SetTeleopMode
+from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
+from ff_msgs_py.node_tools import Param, ReasonLog, declare_parameters, run_node
+from ff_teleop import (
+    RelativeReference,
+    Resolution,
+    Resolver,
+    ResolverConfig,
+    Status,
+    docking_frame,
+    rotate_twist,
+    tracking_gain,
+    twist_in_frame_axes,
+)
+
+DEG = math.pi / 180.0
+MODES = {"jog": TeleopStatus.MODE_JOG, "track": TeleopStatus.MODE_TRACK}
+RESOLVER_PARAMS = (
+    Param("inverse", "damped", "damped (least squares, default) | pseudo_inverse (the paper's eq. (2))"),
+    Param("manipulability_gain", 0.5, "k of the manipulability objective (5) in eq. (4)", minimum=0.0),
+    Param("joint_limit_gain", 5.0, "k of the joint-limit objective (6)", minimum=0.0),
+    Param("distance_gain", 2.0, "k of the chaser-target distance objective", minimum=0.0),
+    Param("null_space_share", 0.5, "largest fraction of a joint's rate limit the null-space term may use", minimum=0.0),
+    Param("max_joint_rate", 5.0 * DEG, "joint rate limit (rad/s), the paper's 5 deg/s", minimum=0.0),
+    Param("joint_margin", 5.0 * DEG, "band inside each position limit where a joint may only move out (rad)", minimum=0.0),
+    Param("damping_threshold", 0.02, "manipulability below which damped least squares damps", minimum=0.0),
+    Param("max_damping", 0.05, "damping at zero manipulability", minimum=0.0),
+    Param("singularity_barrier", 1e-3, "manipulability below which it may not decrease (0: off)", minimum=0.0),
+    Param("min_target_distance", 0.5, "chaser-target distance (m) below which it may not decrease (0: off)", minimum=0.0),
+    Param("barrier_rate", 10.0, "1/s: how fast a barrier quantity may approach its bound", minimum=0.0),
+)
+PARAMS = (
+    *ROBOT_PARAMS,
+    *RESOLVER_PARAMS,
+    Param("publish_rate", 100.0, "joint command rate (Hz)", minimum=1.0, maximum=2000.0),
+    Param("incoming_command_timeout", 0.1, "s after which an operator command is stale", minimum=0.0),
+    Param("state_timeout", 0.1, "s after which joint states or base pose are stale (arm halted)", minimum=0.0),
+    Param("stop_time", 0.2, "s over which the joint rates ramp to zero after a command goes stale", minimum=0.0),
+    Param("unstamped_frame", "world", "frame of ~/twist_cmds_unstamped: world | ee"),
+    Param("initial_mode", "jog", "jog | track"),
+    Param("tracking_gain", [2.0, 2.0, 2.0, 2.0, 2.0, 2.0], "diagonal K of eq. (13), 1/s (linear x3, angular x3)"),
+    Param("target_urdf", "", "URDF of the target (geometry, docking frame); empty = the reference target"),
+    Param("world_frame", "world", "frame of poses and world-frame twists"),
+)
+
+
+class TeleopNode(Node):
+    default_name = "ff_teleop"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.default_name, **kwargs)
+        self.params = params = declare_parameters(self, PARAMS)
+        self.robot = load_robot(params)
+        target_urdf = params["target_urdf"]
+        self.target = TargetSatellite.from_urdf(target_urdf) if target_urdf else TargetSatellite.reference()
+        config = ResolverConfig.from_mapping({p.name: params[p.name] for p in RESOLVER_PARAMS})
+        self.resolver = Resolver(self.robot, config, self.target)
+        self.gain = tracking_gain(params["tracking_gain"])
+        if params["unstamped_frame"] not in ("world", "ee"):
+            raise ValueError(f"unstamped_frame must be world or ee, got {params['unstamped_frame']!r}")
+        if params["initial_mode"] not in MODES:
+            raise ValueError(f"initial_mode must be one of {sorted(MODES)}, got {params['initial_mode']!r}")
+        self.mode = MODES[params["initial_mode"]]
+        self.dt = 1.0 / params["publish_rate"]
+        self.docking = self.target.docking_offset  # docking frame in the target frame, 7-vector
+        self.reference = RelativeReference()
+        self.reference_valid = False
+        self.paused = False
+        # Latest inputs, each with its receive time (node clock).
+        self.q = self.base_pose = self.target_pose = self.target_twist = None
+        self.state_time = self.base_time = Time(clock_type=self.get_clock().clock_type)
+        self.command = None  # (twist in world axes, or None if the last command was invalid)
+        self.command_frame = "world"
+        self.command_time = None
+        self.command_problem = ""
+        self.stale_since = None
+        self.rates_at_stale = np.zeros(self.robot.n)
+        self.last_rates = np.zeros(self.robot.n)
+        self.reject = ReasonLog(self.get_logger().warning)
+
+        self.command_pub = self.create_publisher(Float64MultiArray, "joint_velocity_commands", 10)
+        self.status_pub = self.create_publisher(TeleopStatus, "~/status", 10)
+        self.create_subscription(TwistStamped, "~/twist_cmds", self.on_twist_stamped, 10)
+        self.create_subscription(Twist, "~/twist_cmds_unstamped", self.on_twist_unstamped, 10)
+        self.create_subscription(JointState, "joint_states", self.on_joint_state, 10)
+        self.create_subscription(PoseStamped, "base_pose", self.on_base_pose, 10)
+        self.create_subscription(PoseStamped, "target_pose", self.on_target_pose, 10)
+        self.create_subscription(TwistStamped, "target_twist", self.on_target_twist, 10)
+        self.create_service(SetTeleopMode, "~/set_mode", self.on_set_mode)
+        self.create_service(SetBool, "~/pause", self.on_pause)
+        self.create_timer(self.dt, self.on_tick)
+        self.get_logger().info(
+            f"teleop ready: mode {params['initial_mode']}, {params['publish_rate']} Hz, joints {self.robot.joint_names}"
+        )
+
+    # ------------------------------------------------------------------------------------ inputs
+    def on_twist_stamped(self, message: TwistStamped) -> None:
+        self.accept_command(message.twist, message.header.frame_id)
+
+    def on_twist_unstamped(self, message: Twist) -> None:
+        self.accept_command(message, self.params["unstamped_frame"])
+
+    def accept_command(self, twist: Twist, frame: str) -> None:
+        self.command_time = self.get_clock().now()
+        try:
+            if frame not in ("world", "ee", self.params["world_frame"]):
+                raise ValueError(f"unknown frame {frame!r}: give world or ee")
+            self.command = twist_to_array(twist)
+            self.command_frame = "ee" if frame == "ee" else "world"
+            self.command_problem = ""
+        except ValueError as error:
+            self.command = None
+            self.command_problem = f"command rejected: {error}"
+            self.reject(self.command_problem)
+
+    def on_joint_state(self, message: JointState) -> None:
+        try:
+            self.q = joint_positions_to_array(message, self.robot.joint_names)
+            self.state_time = self.get_clock().now()
+        except ValueError as error:
+            self.reject(f"joint_states rejected: {error}")
+
+    def on_base_pose(self, message: PoseStamped) -> None:
+        try:
+            self.base_pose = self.world_pose(message)
+            self.base_time = self.get_clock().now()
+        except ValueError as error:
+            self.reject(f"base_pose rejected: {error}")
+
+    def on_target_pose(self, message: PoseStamped) -> None:
+        try:
+            self.target_pose = self.world_pose(message)
+        except ValueError as error:
+            self.reject(f"target_pose rejected: {error}")
+
+    def on_target_twist(self, message: TwistStamped) -> None:
+        try:
+            self.target_twist = twist_to_array(message)
+        except ValueError as error:
+            self.reject(f"target_twist rejected: {error}")
+
+    def world_pose(self, message: PoseStamped) -> np.ndarray:
+        if message.header.frame_id != self.params["world_frame"]:
+            raise ValueError(f"frame {message.header.frame_id!r}, expected {self.params['world_frame']!r}")
+        return pose_to_array(message)
+
+    # ---------------------------------------------------------------------------------- services
+    def on_set_mode(self, request: SetTeleopMode.Request, response: SetTeleopMode.Response):
+        if request.mode not in MODES.values():
+            response.success, response.message = False, f"unknown mode {request.mode}; 0 = jog, 1 = track"
+        elif request.mode == TeleopStatus.MODE_TRACK and (self.target_pose is None or self.target_twist is None):
+            response.success, response.message = False, "no target_pose / target_twist received: cannot track"
+        else:
+            self.mode = request.mode
+            self.reference_valid = False  # the reference restarts from where the end-effector is
+            name = "track" if self.mode == TeleopStatus.MODE_TRACK else "jog"
+            response.success, response.message = True, f"mode {name}"
+            self.get_logger().info(f"mode {name}")
+        return response
+
+    def on_pause(self, request: SetBool.Request, response: SetBool.Response):
+        self.paused = request.data
+        self.reference_valid = False
+        response.success, response.message = True, "paused" if self.paused else "resumed"
+        return response
+
+    # ------------------------------------------------------------------------------------- cycle
+    def on_tick(self) -> None:
+        now = self.get_clock().now()
+        result = self.cycle(now)
+        self.last_rates = result.joint_rates
+        self.command_pub.publish(float64_multi_array(result.joint_rates))
+        self.publish_status(now, result)
+
+    def cycle(self, now: Time) -> Resolution:
+        resolver = self.resolver
+        if self.paused:
+            return self.halted(resolver.at_rest(Status.PAUSED))
+        state_age = self.age(now, self.state_time) if self.q is not None else math.inf
+        base_age = self.age(now, self.base_time) if self.base_pose is not None else math.inf
+        if max(state_age, base_age) > self.params["state_timeout"]:
+            what = "joint_states" if state_age >= base_age else "base_pose"
+            detail = f"{what} missing" if math.isinf(max(state_age, base_age)) else f"{what} stale ({max(state_age, base_age):.3f} s)"
+            return self.halted(resolver.at_rest(Status.COMMAND_STALE, detail))
+        if self.command_problem:
+            return self.halted(resolver.invalid(self.command_problem))
+        command_age = self.age(now, self.command_time) if self.command_time is not None else math.inf
+        if command_age > self.params["incoming_command_timeout"]:
+            return self.coasting(now, command_age)
+        self.stale_since = None
+        twist = self.command
+        if self.command_frame == "ee":
+            twist = rotate_twist(twist, self.robot.ee_pose(self.q, self.base_pose)[3:])
+        if self.mode == TeleopStatus.MODE_TRACK:
+            return self.track(twist)
+        return resolver.resolve(self.q, self.base_pose, twist, self.target_pose)
+
+    def track(self, operator_twist: np.ndarray) -> Resolution:
+        frame_pose, frame_twist = docking_frame(self.target_pose, self.target_twist, self.docking[:3], self.docking[3:])
+        if not self.reference_valid:
+            self.reference.resync(self.robot.ee_pose(self.q, self.base_pose), frame_pose)
+            self.reference_valid = True
+        # The operator's twist is relative to the docking frame: rotate it into that frame's axes.
+        in_frame_axes = twist_in_frame_axes(operator_twist, frame_pose[3:])
+        desired_pose, desired_twist = self.reference.step(frame_pose, frame_twist, in_frame_axes, self.dt)
+        return self.resolver.track(self.q, self.base_pose, desired_pose, desired_twist, self.gain, self.target_pose)
+
+    def coasting(self, now: Time, command_age: float) -> Resolution:
+        """Stale command: the last rates ramp linearly to zero over stop_time."""
+        if self.stale_since is None:
+            self.stale_since, self.rates_at_stale = now, self.last_rates
+        fraction = max(0.0, 1.0 - self.age(now, self.stale_since) / max(self.params["stop_time"], 1e-9))
+        result = self.resolver.at_rest(Status.COMMAND_STALE, f"no command for {command_age:.3f} s")
+        result.joint_rates = self.rates_at_stale * fraction
+        self.reference_valid = False
+        return result
+
+    def halted(self, result: Resolution) -> Resolution:
+        self.stale_since = None
+        self.rates_at_stale = np.zeros(self.robot.n)
+        self.reference_valid = False
+        return result
+
+    @staticmethod
+    def age(now: Time, then: Time) -> float:
+        return (now - then).nanoseconds * 1e-9
+
+    def publish_status(self, now: Time, result: Resolution) -> None:
+        status = TeleopStatus(
+            code=int(result.status),
+            flags=int(result.flags),
+            text=result.text,
+            mode=self.mode,
+            manipulability=float(result.manipulability),
+            min_distance=float(result.min_distance),
+            scale=float(result.scale),
+            position_error=float(result.position_error),
+            orientation_error=float(result.orientation_error),
+            singular_region_distance=math.inf,
+            locked_joints=list(result.locked_joints),
+        )
+        status.header.stamp = now.to_msg()
+        self.status_pub.publish(status)
+
+
+def main(args=None) -> None:
+    run_node(TeleopNode, args)

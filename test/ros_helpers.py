@@ -7,7 +7,6 @@ endpoint), never a sleep.
 import contextlib
 import os
 import pathlib
-import queue
 import re
 import signal
 import subprocess
@@ -30,7 +29,8 @@ class NodeProcess:
 
     def __init__(self, command: list[str], env: dict | None = None):
         self.lines: list[str] = []
-        self._new_lines: queue.Queue[str] = queue.Queue()
+        self._changed = threading.Condition()
+        self._ended = False
         self.process = subprocess.Popen(
             command,
             stdout=subprocess.PIPE,
@@ -53,32 +53,33 @@ class NodeProcess:
 
     def _read(self) -> None:
         for line in self.process.stdout:
-            self.lines.append(line)
-            self._new_lines.put(line)
+            with self._changed:
+                self.lines.append(line)
+                self._changed.notify_all()
+        with self._changed:
+            self._ended = True
+            self._changed.notify_all()
 
-    def wait_for_line(self, pattern: str, timeout: float = 20.0) -> str:
-        """Block until an output line (past or future) matches ``pattern``; fail with the output otherwise."""
+    def mark(self) -> int:
+        """A position in the output: ``wait_for_line(..., after=mark)`` then sees only later lines."""
+        return len(self.lines)
+
+    def wait_for_line(self, pattern: str, timeout: float = 20.0, after: int = 0) -> str:
+        """Block until an output line past ``after`` (default: any, past or future) matches ``pattern``."""
         regex = re.compile(pattern)
-        for line in list(self.lines):
-            if regex.search(line):
-                return line
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                line = self._new_lines.get(timeout=min(0.1, max(deadline - time.monotonic(), 0.001)))
-            except queue.Empty:
-                if (
-                    self.process.poll() is not None
-                    and self._new_lines.empty()
-                    and not self._reader.is_alive()
-                ):
+        checked = after
+        with self._changed:
+            while True:
+                for line in self.lines[checked:]:
+                    if regex.search(line):
+                        return line
+                checked = max(checked, len(self.lines))
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self._ended:
                     break
-                continue
-            if regex.search(line):
-                return line
-        raise AssertionError(
-            f"no line matching {pattern!r} within {timeout} s; output:\n{''.join(self.lines)}"
-        )
+                self._changed.wait(remaining)
+        raise AssertionError(f"no line matching {pattern!r} within {timeout} s; output:\n{''.join(self.lines)}")
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         if self.process.poll() is None:

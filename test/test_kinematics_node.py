@@ -20,7 +20,10 @@ JACOBIAN_TOPIC = "/ff_kinematics/generalized_jacobian"
 
 @pytest.fixture(scope="module")
 def kinematics_process():
-    process = NodeProcess.ros_node("ff_kinematics", "kinematics_node", "-p", "point:=[0.0, 0.0, 0.05]")
+    # Every rejection logged (no throttling), so that the tests can see each one.
+    process = NodeProcess.ros_node(
+        "ff_kinematics", "kinematics_node", "-p", "point:=[0.0, 0.0, 0.05]", "-p", "log_throttle_period:=0.0"
+    )
     process.wait_for_line("serving J\\*")
     yield process
     assert process.stop() == 0, "".join(process.lines)
@@ -132,16 +135,48 @@ def test_bad_base_pose_is_logged_and_yields_nothing(bench, kinematics_process, c
     node, joint_pub, pose_pub, received, _ = bench
     q, good_pose = random_state(np.random.default_rng(5))
     count = len(received)
+    # Topics are not ordered with respect to each other: each step waits until the node has acted on
+    # the previous message before the next one goes out on another topic.
+    mark = kinematics_process.mark()
     pose_pub.publish(pose_message(pose, frame))
+    kinematics_process.wait_for_line(f"base_pose rejected: .*{reason}", after=mark)
+    mark = kinematics_process.mark()
     joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=200))
-    kinematics_process.wait_for_line(f"base_pose rejected: .*{reason}")
-    kinematics_process.wait_for_line("joint_states ignored: no valid base_pose")
+    kinematics_process.wait_for_line("joint_states ignored: no valid base_pose", after=mark)
     pose_pub.publish(pose_message(good_pose))
-    joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=201))
-    spin_until(node, lambda: len(received) > count, what="the Jacobian after a good base pose")
-    assert [m.header.stamp.sec for m in received[count:]] == [201]
-    np.testing.assert_allclose(
-        msg_to_jacobian(received[-1]),
-        ROBOT.generalized_jacobian(q, good_pose, point=np.array([0, 0, 0.05])),
-        atol=1e-12,
-    )
+
+    def answered():
+        joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=201))
+        return len(received) > count
+
+    spin_until(node, answered, what="the Jacobian after a good base pose")
+    assert {m.header.stamp.sec for m in received[count:]} == {201}
+    expected = ROBOT.generalized_jacobian(q, good_pose, point=np.array([0, 0, 0.05]))
+    np.testing.assert_allclose(msg_to_jacobian(received[-1]), expected, atol=1e-12)
+
+
+def test_joint_state_is_paired_with_the_base_pose_of_its_stamp(bench):
+    node, joint_pub, pose_pub, received, _ = bench
+    rng = np.random.default_rng(11)
+    q, pose_at_300 = random_state(rng)
+    _, pose_at_301 = random_state(rng)
+    point = np.array([0.0, 0.0, 0.05])
+    expected_300 = ROBOT.generalized_jacobian(q, pose_at_300, point=point)
+    expected_301 = ROBOT.generalized_jacobian(q, pose_at_301, point=point)
+    assert not np.allclose(expected_300, expected_301)
+    for sec, pose in ((300, pose_at_300), (301, pose_at_301)):
+        message = pose_message(pose)
+        message.header.stamp.sec = sec
+        pose_pub.publish(message)
+
+    def pose_301_arrived():
+        joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=301))
+        return bool(received) and np.allclose(msg_to_jacobian(received[-1]), expected_301, atol=1e-12)
+
+    spin_until(node, pose_301_arrived, what="the node to hold the 301 s pose")
+    # The next instant's pose is the latest; the joint state of 300 s still gets the pose of 300 s.
+    count = len(received)
+    joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=300))
+    spin_until(node, lambda: any(m.header.stamp.sec == 300 for m in received[count:]), what="the 300 s Jacobian")
+    (answer,) = [m for m in received[count:] if m.header.stamp.sec == 300]
+    np.testing.assert_allclose(msg_to_jacobian(answer), expected_300, atol=1e-12)

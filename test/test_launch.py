@@ -29,9 +29,10 @@ def write_description(tmp_path, body: str) -> str:
     return str(path)
 
 
-def waiter_entry(name: str, extra: str = "") -> str:
+def waiter_entry(name: str, extra: str = "", ready: bool = True) -> str:
     script = WAITER.replace("\n", "\\n").replace('"', '\\"')
-    return f'  - name: {name}\n    command: ["{sys.executable}", "-c", "{script}", "{name}"]\n    ready: "up {name}"\n{extra}'
+    ready_line = f'    ready: "up {name}"\n' if ready else ""
+    return f'  - name: {name}\n    command: ["{sys.executable}", "-c", "{script}", "{name}"]\n{ready_line}{extra}'
 
 
 def test_logs_are_prefixed_and_ctrl_c_stops_every_process_in_reverse_order(tmp_path):
@@ -43,6 +44,17 @@ def test_logs_are_prefixed_and_ctrl_c_stops_every_process_in_reverse_order(tmp_p
     output = "".join(launcher.lines)
     assert output.index("[second] stopping second") < output.index("[first] stopping first")
     assert "stopped: received SIGINT" in output
+
+
+def test_wait_for_holds_a_process_until_another_prints_a_line(tmp_path):
+    # "late" may start only after "first" printed "up first", which it does only once it has started.
+    late = waiter_entry("late", '    wait_for:\n      - {process: first, line: "up first"}\n')
+    description = write_description(tmp_path, "processes:\n" + waiter_entry("first", ready=False) + late)
+    launcher = NodeProcess.ff("launch", description)
+    launcher.wait_for_line(r"^\[late\] up late")
+    output = "".join(launcher.lines)
+    assert output.index("[first] up first") < output.index("[late] up late")
+    assert launcher.stop(signal.SIGINT) == 0
 
 
 def test_a_required_process_exiting_stops_the_others(tmp_path):
@@ -105,6 +117,11 @@ def test_arguments_and_substitutions(tmp_path, monkeypatch):
         ),
         ("processes:\n  - name: a\n    command: [echo]\n  - name: a\n    command: [echo]\n", {}, "unique"),
         ("processes:\n  - name: a\n    command: [no-such-command-ff]\n", {}, "not found on PATH"),
+        (
+            "processes:\n  - name: a\n    command: [echo]\n    wait_for: [{process: b, line: x}]\n  - name: b\n    command: [echo]\n",
+            {},
+            "does not start before it",
+        ),
     ],
 )
 def test_bad_descriptions_are_refused_with_a_reason(tmp_path, body, overrides, message):

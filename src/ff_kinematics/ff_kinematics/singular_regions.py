@@ -673,39 +673,40 @@ class _StratifiedChain:
         return k
 
     def _solve_at(self, family: _Family, anchor: np.ndarray, t: np.ndarray) -> _Sweep:
+        """The family's configurations at parameter values ``t``, every label path of the deeper joints."""
         count = len(t)
         nodes = np.column_stack([np.tile(anchor, (count, 1)), t])
         tails = np.full(count, self.depth)
         measures, kinds, frees = [], [], []
-        for _ in range(family.level + 1, self.depth):
-            level = self._level(nodes)
-            measures.append(level.measure)
-            kinds.append(level.kind)
-            frees.append(level.free)
-            roots = level.roots.copy()
-            tail_here = np.zeros(len(nodes), dtype=bool)
+        for k in range(family.level + 1, self.depth):
+            in_tail = tails < self.depth
+            level = self._level(np.where(in_tail[:, None], np.nan, nodes))
+            starts = np.zeros(len(nodes), dtype=bool)
             for i in np.flatnonzero(level.free):
-                if tails[i] == self.depth and self._tail_start(nodes[i]) == nodes.shape[1]:
-                    tail_here[i] = True
-            # A free tail continues along label 0 with mid-range values; labels of a free joint are void.
-            roots[tail_here, 0] = self.middle[nodes.shape[1]]
-            carried = tails < self.depth
-            roots[carried, 0] = np.where(np.isnan(nodes[carried, -1]), np.nan, self.middle[nodes.shape[1]])
-            roots[carried, 1] = np.nan
-            tails = np.where(tail_here, nodes.shape[1], tails)
+                starts[i] = self._tail_start(nodes[i]) == k
+            filled = in_tail | starts
+            # A free tail goes on along label 0 with mid-range values; it is reported, not searched further.
+            measures.append(np.where(filled, np.nan, level.measure))
+            kinds.append(level.kind)
+            frees.append(level.free & ~filled)
+            roots = level.roots.copy()
+            roots[filled] = (self.middle[k], np.nan)
+            tails = np.where(starts, k, tails)
             nodes = np.column_stack([np.repeat(nodes, 2, axis=0), roots.ravel()])
             tails = np.repeat(tails, 2)
-            tails[1::2] = np.where(tails[1::2] < self.depth, self.depth, tails[1::2])
-        paths = len(nodes) // count
-        shape = (count, -1)
-        stack = (lambda arrays, fill: np.concatenate([a.reshape(shape) for a in arrays], axis=1)) if measures else None
+            tails[1::2] = self.depth
+        def per_sample(arrays, dtype):
+            if not arrays:
+                return np.zeros((count, 0), dtype=dtype)
+            return np.concatenate([array.reshape(count, -1) for array in arrays], axis=1).astype(dtype)
+
         return _Sweep(
             t=np.asarray(t, dtype=float),
-            configurations=nodes.reshape(count, paths, self.depth),
-            tails=tails.reshape(count, paths),
-            measure=stack(measures, np.nan) if stack else np.zeros((count, 0)),
-            kind=stack(kinds, 0) if stack else np.zeros((count, 0), dtype=int),
-            free=stack(frees, False) if stack else np.zeros((count, 0), dtype=bool),
+            configurations=nodes.reshape(count, -1, self.depth),
+            tails=tails.reshape(count, -1),
+            measure=per_sample(measures, float),
+            kind=per_sample(kinds, int),
+            free=per_sample(frees, bool),
         )
 
     # -- sweeping a family
@@ -734,7 +735,7 @@ class _StratifiedChain:
     def _splits(self, sweep: _Sweep) -> np.ndarray:
         """Midpoints of the intervals to halve: a branch appears or vanishes, or moves too far."""
         gaps = np.diff(sweep.t)
-        valid = ~np.isnan(sweep.configurations[:, :, 0])
+        valid = ~np.isnan(sweep.configurations).any(axis=2)
         moved = np.linalg.norm(np.diff(sweep.configurations, axis=0), axis=2)
         with np.errstate(invalid="ignore"):
             too_far = np.nan_to_num(moved, nan=0.0).max(axis=1, initial=0.0) > self.max_step
@@ -743,104 +744,109 @@ class _StratifiedChain:
         return (sweep.t[:-1][split] + sweep.t[1:][split]) / 2
 
     def _curves(self, family: _Family, sweep: _Sweep) -> list[tuple[np.ndarray, int, int, int]]:
-        dimension_base = 1 + len(family.variables)
-        curves = []
+        """Each label path's runs of consecutive solutions, fold partners (paths differing in one label)
+        joined where their ends meet."""
+        base = 1 + len(family.variables)
+        runs = []
         for path in range(sweep.configurations.shape[1]):
             points = sweep.configurations[:, path]
             tails = sweep.tails[:, path]
-            valid = ~np.isnan(points[:, 0])
-            breaks = np.flatnonzero(
-                ~valid[1:] | ~valid[:-1] | (tails[1:] != tails[:-1])
-                | (np.linalg.norm(np.diff(points, axis=0), axis=1) > self.max_step)
-            )
-            starts = np.concatenate([[0], breaks + 1])
-            ends = np.concatenate([breaks + 1, [len(points)]])
-            for start, end in zip(starts, ends, strict=True):
+            valid = ~np.isnan(points).any(axis=1)
+            with np.errstate(invalid="ignore"):
+                jump = np.linalg.norm(np.diff(points, axis=0), axis=1) > self.max_step
+            breaks = np.flatnonzero(~valid[1:] | ~valid[:-1] | (tails[1:] != tails[:-1]) | jump)
+            for start, end in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, len(points)], strict=True):
                 if valid[start]:
                     tail = int(tails[start])
-                    curves.append((points[start:end], family.level, tail, dimension_base + self.depth - tail))
-        return _join_ends(curves, self.max_step)
+                    runs.append((points[start:end], path, tail, base + self.depth - tail))
+
+        def fold_partners(first, second) -> bool:
+            differ = first[1] ^ second[1]
+            return first[2:] == second[2:] and differ != 0 and differ & (differ - 1) == 0
+
+        return [(points, family.level, tail, dimension) for points, _, tail, dimension in
+                _join_ends(runs, self.max_step, fold_partners)]
 
     # -- where deeper joints become free: new families and free tails
     def _spawn(self, family: _Family, sweep: _Sweep) -> tuple[list[_Family], list[tuple[tuple, np.ndarray]]]:
         spawned: list[_Family] = []
         tails: list[tuple[tuple, np.ndarray]] = []
+        extent = len(family.variables)
         for node in range(sweep.measure.shape[1]):
             depth_index = int(math.log2(node + 1))
             level = family.level + 1 + depth_index
-            labels = _labels(node - (2**depth_index - 1), depth_index)
-            free = sweep.free[:, node]
-            runs = _runs(free)
-            for start, end in runs:
-                long_run = end - start >= 3
+            labels = tuple(("root", b) for b in _labels(node - (2**depth_index - 1), depth_index))
+            for start, end in _runs(sweep.free[:, node]):
+                along = end - start >= 3  # free all along: a wider piece, drawn by wires
                 for i in range(start, end):
-                    if long_run and not sweep.wire[i]:
+                    if along and not sweep.wire[i]:
                         continue
-                    specs = (*family.specs, ("free", float(sweep.t[i]), long_run), *(("root", b) for b in labels))
-                    if not long_run:
-                        specs = _pinned(specs)
-                    self._new_piece(family, specs, level, spawned, tails)
+                    specs = (*family.specs, ("free", float(sweep.t[i]), along), *labels)
+                    self._new_piece(specs if along else _pinned(specs), level, extent + along, spawned, tails)
             for i in self._candidates(family, sweep, node):
                 specs = self._refine(family, sweep, node, i, labels, level)
                 if specs is not None:
-                    self._new_piece(family, specs, level, spawned, tails)
+                    self._new_piece(specs, level, extent, spawned, tails)
         return spawned, tails
 
-    def _new_piece(self, family, specs, level, spawned, tails) -> None:
-        """A point where joint ``level`` is free: a free tail to report, or a new family to sweep."""
+    def _new_piece(self, specs, level: int, extent: int, spawned: list, tails: list) -> None:
+        """A point where joint ``level`` is free, extending along ``extent`` coordinates: a free tail to
+        report, or a new family to sweep."""
         prefix = self._prefix(specs)
-        if prefix is None or np.isnan(prefix).any():
+        if prefix is None:
             return
         if self._tail_start(prefix) == level:
             joints = np.concatenate([prefix, self.middle[level:]])
-            variables = sum(1 for spec in specs if spec[0] == "free" and spec[2])
-            parameter = max((k for k, s in enumerate(specs) if s[0] == "free" and s[2]), default=family.level)
-            tails.append(((level, variables + self.depth - level, parameter), joints))
+            variables = [k for k, spec in enumerate(specs) if spec[0] == "free" and spec[2]]
+            parameter = variables[-1] if variables else level
+            tails.append(((level, extent + self.depth - level, parameter), joints))
         else:
             spawned.append(_Family(specs))
 
-    def _candidates(self, family: _Family, sweep: _Sweep, node: int) -> list[int]:
-        """Samples where the node's measure has a local minimum that may hide a zero nearby."""
-        measure = sweep.measure[:, node]
-        free = sweep.free[:, node]
-        spread = self.wire_spacing if family.variables else None
-        found = []
-        count = len(measure)
-        for i in range(count):
-            value = measure[i]
-            if not math.isfinite(value) or free[i]:
-                continue
-            neighbours = [measure[j] for j in (i - 1, i + 1) if 0 <= j < count and math.isfinite(measure[j])]
-            if any(other < value for other in neighbours):
-                continue
-            window = [j for j in range(max(0, i - 4), min(count, i + 5)) if j != i and math.isfinite(measure[j])]
-            slope = max((abs(measure[j] - value) / abs(sweep.t[j] - sweep.t[i]) for j in window), default=0.0)
-            reach = spread if spread is not None else 2.0 * max(
-                (abs(sweep.t[j] - sweep.t[i]) for j in (i - 1, i + 1) if 0 <= j < count), default=self.max_step
-            )
-            if value <= 2.0 * slope * reach:
-                found.append(i)
-        return found
+    def _candidates(self, family: _Family, sweep: _Sweep, node: int) -> np.ndarray:
+        """Samples where a node's measure has a local minimum low enough to hide a zero nearby: below twice
+        its slope times the distance to the next wire (families with free coordinates) or to the
+        neighbouring samples (curves)."""
+        measure = np.where(sweep.free[:, node], np.nan, sweep.measure[:, node])
+        finite = np.isfinite(measure)
+        if finite.sum() < 2:
+            return np.zeros(0, dtype=int)
+        padded = np.pad(np.where(finite, measure, np.inf), 4, constant_values=np.inf)
+        t = np.pad(sweep.t, 4, mode="edge")
+        centre = slice(4, 4 + len(measure))
+        minimum = finite & (padded[centre] <= padded[3:-5]) & (padded[centre] <= padded[5:-3])
+        slope = np.zeros(len(measure))
+        for offset in (-4, -3, -2, -1, 1, 2, 3, 4):
+            other = padded[4 + offset : 4 + offset + len(measure)]
+            run = np.abs(t[4 + offset : 4 + offset + len(measure)] - sweep.t)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rate = np.where(np.isfinite(other) & (run > 0), np.abs(other - measure) / run, 0.0)
+            slope = np.maximum(slope, np.nan_to_num(rate))
+        if family.variables:
+            reach = np.full(len(measure), self.wire_spacing)
+        else:
+            reach = 2.0 * np.maximum(np.abs(t[5:-3] - sweep.t), np.abs(t[3:-5] - sweep.t))
+        return np.flatnonzero(minimum & (measure <= 2.0 * slope * reach))
 
-    def _refine(self, family, sweep, node, index, labels, level) -> tuple[_Spec, ...] | None:
-        """Least squares on the family's free coordinates for a zero of a node's measure; pinned specs."""
+    def _refine(self, family: _Family, sweep: _Sweep, node: int, index: int, labels, level: int):
+        """Least squares over the family's free coordinates for a zero of a node's measure near a sample:
+        the specs (all pinned) of the point where joint ``level`` is free, or None."""
         variables = family.variables
         kind = int(sweep.kind[index, node])
+        lower = np.array([self.lower[k] for k in (*variables, family.level)])
+        upper = np.array([self.upper[k] for k in (*variables, family.level)])
         start = np.array([family.specs[k][1] for k in variables] + [sweep.t[index]])
-        lower = np.array([self.lower[k] for k in variables] + [self.lower[family.level]])
-        upper = np.array([self.upper[k] for k in variables] + [self.upper[family.level]])
-        inner = 1e-9 * (upper - lower)
-        start = np.clip(start, lower + inner, upper - inner)
+        start = np.clip(start, lower + 1e-9 * (upper - lower), upper - 1e-9 * (upper - lower))
+        size = 2 * level if kind == _REFERENCE_VANISHES else 3
 
         def specs_at(x: np.ndarray) -> tuple[_Spec, ...]:
             specs = list(family.specs)
             for k, value in zip(variables, x[:-1], strict=True):
                 specs[k] = ("free", float(value), False)
-            return _pinned((*specs, ("free", float(x[-1]), False), *(("root", b) for b in labels)))
+            return _pinned((*specs, ("free", float(x[-1]), False), *labels))
 
         def residual(x: np.ndarray) -> np.ndarray:
             prefix = self._prefix(specs_at(x))
-            size = 2 * level if kind == _REFERENCE_VANISHES else 3
             if prefix is None:
                 return np.ones(size)
             result = self._level(prefix[None, :])
@@ -893,20 +899,22 @@ def _concatenate(first: _Sweep, second: _Sweep) -> _Sweep:
     )
 
 
-def _join_ends(curves: list[tuple], max_step: float) -> list[tuple]:
-    """Join curves of one kind whose ends meet (two branches ending together at a fold)."""
+def _join_ends(curves: list[tuple], reach: float, joinable) -> list[tuple]:
+    """Join curves (tuples whose first item is the (k, d) points) whose ends are closer than ``reach`` and
+    for which ``joinable(first, second)`` holds, nearest ends first."""
     curves = list(curves)
     while len(curves) > 1:
-        ends = np.array([c[0][side] for c in curves for side in (0, -1)])
+        ends = np.array([curve[0][side] for curve in curves for side in (0, -1)])
         owner = np.repeat(np.arange(len(curves)), 2)
         distance = np.linalg.norm(ends[:, None] - ends[None, :], axis=2)
-        same = (owner[:, None] == owner[None, :]) | ~np.array(
-            [[curves[i][1:] == curves[j][1:] for j in owner] for i in owner]
-        )
-        distance[same] = np.inf
-        a, b = np.unravel_index(np.argmin(distance), distance.shape)
-        if distance[a, b] > max_step:
-            break
+        distance[owner[:, None] == owner[None, :]] = np.inf
+        while True:
+            a, b = np.unravel_index(np.argmin(distance), distance.shape)
+            if distance[a, b] > reach:
+                return curves
+            if joinable(curves[owner[a]], curves[owner[b]]):
+                break
+            distance[a, b] = distance[b, a] = np.inf
         i, j = owner[a], owner[b]
         first = curves[i][0] if a % 2 == 1 else curves[i][0][::-1]
         second = curves[j][0] if b % 2 == 0 else curves[j][0][::-1]
@@ -916,6 +924,5 @@ def _join_ends(curves: list[tuple], max_step: float) -> list[tuple]:
 
 
 def _chain_points(points: np.ndarray, reach: float) -> list[np.ndarray]:
-    """Order isolated points into polylines by repeatedly joining nearest ends closer than ``reach``."""
-    joined = _join_ends([(point[None, :], 0) for point in points], reach)
-    return [curve[0] for curve in joined]
+    """Order isolated points into polylines by joining nearest ends closer than ``reach``."""
+    return [curve[0] for curve in _join_ends([(point[None, :],) for point in points], reach, lambda a, b: True)]

@@ -7,7 +7,7 @@ arguments:
 processes:
   - name: recorder
     command: [ff, record, -o, $(var bag_dir), --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*)$"]
-    ready: "[Rr]ecording"
+    ready: "ff record: ready"
     required: false
   - name: ff_sim
     package: ff_kinematics
@@ -21,3 +21,10 @@ processes:
     package: ff_kinematics
     executable: scripted_joint_motion
     ros_arguments: [-p, "duration:=$(var duration)"]
+    # The motion starts once the recorder hears every topic: DDS discovery here can take seconds.
+    wait_for:
+      - {process: recorder, line: "subscribed /joint_states "}
+      - {process: recorder, line: "subscribed /base_pose "}
+      - {process: recorder, line: "subscribed /base_twist "}
+      - {process: recorder, line: "subscribed /ff_kinematics/manipulability "}
+      - {process: recorder, line: "subscribed /ff_kinematics/generalized_jacobian "}

@@ -5,15 +5,20 @@ PyPI has no ros2 launch, so this is the suite's own. A launch description is a Y
     arguments:                      # defaults, overridable with `ff launch FILE name:=value`
       bag_dir: bags/run
     processes:
+      - name: recorder
+        command: [ff, record, -o, $(var bag_dir), --all]
+        ready: "ready"              # optional: wait for a log line matching this regex before going on
+        required: false             # default true: when a required process exits, everything stops
       - name: ff_sim                # node name (remapped with __node:=) and log prefix
         package: ff_kinematics      # runs <prefix>/lib/<package>/<executable>, as `ros2 run` does
         executable: sim_node
         parameters: [$(find-pkg-share ff_kinematics)/config/sim.yaml]
         ros_arguments: [-p, "publish_rate:=100.0"]
-        ready: "simulating"         # optional: wait for a log line matching this regex before going on
-      - name: recorder
-        command: [ff, record, -o, $(var bag_dir), --all]
-        required: false             # default true: when a required process exits, everything stops
+      - name: motion
+        package: ff_kinematics
+        executable: scripted_joint_motion
+        wait_for:                   # optional: start only once earlier processes have printed these lines
+          - {process: recorder, line: "subscribed /joint_states"}
 
 Substitutions: ``$(find-pkg-share PKG)``, ``$(env NAME)`` / ``$(env NAME default)``, ``$(var NAME)``.
 Shutdown (Ctrl-C, SIGTERM, ``--duration`` elapsed, or a required process ending): SIGINT to every
@@ -93,6 +98,7 @@ class ProcessSpec:
     command: list[str]
     required: bool = True
     ready: str | None = None
+    wait_for: tuple[tuple[str, str], ...] = ()  # (process name, regex of a line it must have printed)
 
     @classmethod
     def from_description(cls, entry: dict, variables: dict[str, str]) -> "ProcessSpec":
@@ -121,7 +127,18 @@ class ProcessSpec:
             command += [sub(part) for part in entry.get("ros_arguments", [])]
         else:
             raise LaunchError(f"process {name!r}: give either 'command' or 'package' and 'executable'")
-        return cls(name=name, command=command, required=bool(entry.get("required", True)), ready=entry.get("ready"))
+        wait_for = []
+        for condition in entry.get("wait_for", []):
+            if not isinstance(condition, dict) or set(condition) != {"process", "line"}:
+                raise LaunchError(f"process {name!r}: each wait_for entry needs exactly 'process' and 'line'")
+            wait_for.append((str(condition["process"]), sub(condition["line"])))
+        return cls(
+            name=name,
+            command=command,
+            required=bool(entry.get("required", True)),
+            ready=entry.get("ready"),
+            wait_for=tuple(wait_for),
+        )
 
 
 def load_description(path: str, overrides: dict[str, str]) -> list[ProcessSpec]:
@@ -138,6 +155,10 @@ def load_description(path: str, overrides: dict[str, str]) -> list[ProcessSpec]:
     names = [process.name for process in processes]
     if len(set(names)) != len(names):
         raise LaunchError(f"{path}: process names must be unique, got {names}")
+    for index, process in enumerate(processes):
+        for waited, _ in process.wait_for:
+            if waited not in names[:index]:
+                raise LaunchError(f"{path}: process {process.name!r} waits for {waited!r}, which does not start before it")
     return processes
 
 
@@ -151,25 +172,43 @@ class Launcher:
         self._output = output or sys.stdout
         self._output_lock = threading.Lock()
         self._running: list[tuple[ProcessSpec, subprocess.Popen, threading.Thread]] = []
+        self._lines: dict[str, list[str]] = {}
+        self._line_added = threading.Condition()
         self._stop = threading.Event()
         self.exit_codes: dict[str, int] = {}
         self.stop_reason = ""
 
-    def _forward(self, spec: ProcessSpec, process: subprocess.Popen, ready: threading.Event | None) -> None:
-        pattern = re.compile(spec.ready) if spec.ready else None
+    def _forward(self, spec: ProcessSpec, process: subprocess.Popen) -> None:
         for line in process.stdout:
             with self._output_lock:
                 self._output.write(f"[{spec.name}] {line}")
                 self._output.flush()
-            if pattern is not None and not ready.is_set() and pattern.search(line):
-                ready.set()
+            with self._line_added:
+                self._lines[spec.name].append(line)
+                self._line_added.notify_all()
         process.wait()
+        with self._line_added:
+            self._line_added.notify_all()
         if spec.required and not self._stop.is_set():
             self.stop_reason = f"required process {spec.name} exited with code {process.returncode}"
             self._stop.set()
 
+    def _wait_for_line(self, name: str, pattern: str, process: subprocess.Popen, why: str) -> None:
+        """Block until process ``name`` has printed a line matching ``pattern``; LaunchError otherwise."""
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + self._ready_timeout
+        with self._line_added:
+            while not any(regex.search(line) for line in self._lines[name]):
+                remaining = deadline - time.monotonic()
+                if process.poll() is not None or self._stop.is_set() or remaining <= 0:
+                    raise LaunchError(f"{why}: {name} printed no line matching {pattern!r}")
+                self._line_added.wait(min(remaining, 0.1))
+
     def _start(self, spec: ProcessSpec) -> None:
-        ready = threading.Event() if spec.ready else None
+        for waited, pattern in spec.wait_for:
+            waited_process = next(p for s, p, _ in self._running if s.name == waited)
+            self._wait_for_line(waited, pattern, waited_process, f"process {spec.name} not started")
+        self._lines[spec.name] = []
         # A session of its own: a Ctrl-C in the terminal reaches only the launcher, which then
         # stops the children in order instead of all of them racing each other.
         process = subprocess.Popen(
@@ -182,14 +221,11 @@ class Launcher:
             start_new_session=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"},
         )
-        thread = threading.Thread(target=self._forward, args=(spec, process, ready), daemon=True)
+        thread = threading.Thread(target=self._forward, args=(spec, process), daemon=True)
         thread.start()
         self._running.append((spec, process, thread))
-        if ready is not None:
-            deadline = time.monotonic() + self._ready_timeout
-            while not ready.wait(0.05):
-                if process.poll() is not None or self._stop.is_set() or time.monotonic() > deadline:
-                    raise LaunchError(f"process {spec.name} did not become ready (no line matching {spec.ready!r})")
+        if spec.ready:
+            self._wait_for_line(spec.name, spec.ready, process, f"process {spec.name} did not become ready")
 
     def run(self, duration: float | None = None) -> int:
         """Start every process, wait for ``duration`` seconds or a stop, shut down; return the exit code."""

@@ -62,6 +62,11 @@ def declare_parameters(node, params: Sequence[Param]) -> dict[str, object]:
     return values
 
 
+REJECTION_LOG_PARAM = Param(
+    "log_throttle_period", 1.0, "s between two log lines of the same rejection reason (0: log every one)", minimum=0.0
+)
+
+
 class ReasonLog:
     """Logs each distinct rejection reason at most once per ``period`` seconds (bad input can arrive at 1 kHz)."""
 

@@ -3,9 +3,14 @@
 Subscribes ``joint_states`` (sensor_msgs/JointState, matched by name, any order) and ``base_pose``
 (geometry_msgs/PoseStamped in ``world``). Each valid joint state, once a valid base pose is known,
 yields ``~/generalized_jacobian`` (ff_msgs/Jacobian) and ``~/manipulability`` (std_msgs/Float64),
-stamped with the joint state's stamp. Invalid input is logged with its reason and yields nothing;
-an invalid base pose also forgets the last one, since the base pose is then unknown.
+stamped with the joint state's stamp. The base pose paired with a joint state is the recent one of the
+same stamp (a simulator or estimator stamps both alike), else the latest not newer than it, else the
+latest: topics are not ordered with respect to each other, so "the latest" alone could pair a joint
+state with the next instant's pose. Invalid input is logged with its reason and yields nothing; an
+invalid base pose also forgets the recent ones, since the base pose is then unknown.
 """
+
+import collections
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -18,13 +23,21 @@ from ff_kinematics.conventions import as_pose
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
 from ff_msgs.msg import Jacobian
 from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, pose_to_array
-from ff_msgs_py.node_tools import Param, ReasonLog, declare_parameters, run_node
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 
 PARAMS = (
     *ROBOT_PARAMS,
     Param("point", [0.0, 0.0, 0.0], "point of the last link, in ee coordinates (m), where J* is evaluated"),
     Param("world_frame", "world", "frame the base pose must be given in"),
+    REJECTION_LOG_PARAM,
 )
+
+
+BASE_POSE_HISTORY = 20
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 class KinematicsNode(Node):
@@ -32,13 +45,13 @@ class KinematicsNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.default_name, **kwargs)
-        self.params = declare_parameters(self, PARAMS)
-        self.robot = load_robot(self.params)
+        self.params = params = declare_parameters(self, PARAMS)
+        self.robot = load_robot(params)
         self.point = np.asarray(self.params["point"], dtype=float)
         if self.point.shape != (3,):
             raise ValueError(f"parameter point must have 3 values, got {self.params['point']}")
-        self.base_pose: np.ndarray | None = None
-        self.reject = ReasonLog(self.get_logger().warning)
+        self.base_poses: collections.deque[tuple[int, np.ndarray]] = collections.deque(maxlen=BASE_POSE_HISTORY)
+        self.reject = ReasonLog(self.get_logger().warning, params["log_throttle_period"])
         self.jacobian_pub = self.create_publisher(Jacobian, "~/generalized_jacobian", 10)
         self.manipulability_pub = self.create_publisher(Float64, "~/manipulability", 10)
         self.create_subscription(PoseStamped, "base_pose", self.on_base_pose, 10)
@@ -48,15 +61,25 @@ class KinematicsNode(Node):
         )
 
     def on_base_pose(self, message: PoseStamped) -> None:
-        if message.header.frame_id != self.params["world_frame"]:
-            self.base_pose = None
-            self.reject(f"base_pose rejected: frame {message.header.frame_id!r}, expected {self.params['world_frame']!r}")
-            return
         try:
-            self.base_pose = as_pose("base_pose", pose_to_array(message))
+            if message.header.frame_id != self.params["world_frame"]:
+                raise ValueError(f"frame {message.header.frame_id!r}, expected {self.params['world_frame']!r}")
+            self.base_poses.append((stamp_ns(message.header.stamp), as_pose("base_pose", pose_to_array(message))))
         except ValueError as error:
-            self.base_pose = None
+            self.base_poses.clear()
             self.reject(f"base_pose rejected: {error}")
+
+    def base_pose_for(self, stamp: int) -> np.ndarray | None:
+        """The recent base pose of ``stamp``, else the latest not newer, else the latest (None: none known)."""
+        not_newer = None
+        for pose_stamp, pose in reversed(self.base_poses):
+            if pose_stamp == stamp:
+                return pose
+            if not_newer is None and pose_stamp < stamp:
+                not_newer = pose
+        if not_newer is not None:
+            return not_newer
+        return self.base_poses[-1][1] if self.base_poses else None
 
     def on_joint_state(self, message: JointState) -> None:
         try:
@@ -64,10 +87,11 @@ class KinematicsNode(Node):
         except ValueError as error:
             self.reject(f"joint_states rejected: {error}")
             return
-        if self.base_pose is None:
+        base_pose = self.base_pose_for(stamp_ns(message.header.stamp))
+        if base_pose is None:
             self.reject("joint_states ignored: no valid base_pose received yet")
             return
-        jacobian = self.robot.generalized_jacobian(q, self.base_pose, point=self.point)
+        jacobian = self.robot.generalized_jacobian(q, base_pose, point=self.point)
         singular_values = np.linalg.svd(jacobian, compute_uv=False)
         manipulability = ff_kinematics.manipulability(jacobian)
         message.header.frame_id = self.params["world_frame"]

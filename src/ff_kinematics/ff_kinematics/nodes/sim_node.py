@@ -18,7 +18,7 @@ from ff_kinematics.simulation import Simulation
 from ff_kinematics.target import TargetSatellite, TumblingTarget
 from ff_msgs.srv import ResetSimulation
 from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
-from ff_msgs_py.node_tools import Param, ReasonLog, declare_parameters, run_node
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 
 DEG = np.pi / 180.0
 PARAMS = (
@@ -33,6 +33,7 @@ PARAMS = (
     Param("target_angular_velocity", [0.0, 0.0, 4.0 * DEG], "initial target angular velocity, world axes (rad/s)"),
     Param("target_linear_velocity", [0.0, 0.0, 0.0], "target centre-of-mass velocity, world axes (m/s)"),
     Param("world_frame", "world", "frame of the published poses"),
+    REJECTION_LOG_PARAM,
 )
 
 
@@ -61,7 +62,7 @@ class SimNode(Node):
             command_timeout=params["command_timeout"],
         )
         self.dt = 1.0 / params["publish_rate"]
-        self.reject = ReasonLog(self.get_logger().warning)
+        self.reject = ReasonLog(self.get_logger().warning, params["log_throttle_period"])
         self.joint_state_pub = self.create_publisher(JointState, "joint_states", 10)
         self.base_pose_pub = self.create_publisher(PoseStamped, "base_pose", 10)
         self.base_twist_pub = self.create_publisher(TwistStamped, "base_twist", 10)

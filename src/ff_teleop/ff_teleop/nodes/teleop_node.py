@@ -31,7 +31,7 @@ from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
 from ff_msgs.msg import TeleopStatus
 from ff_msgs.srv import SetTeleopMode
 from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
-from ff_msgs_py.node_tools import Param, ReasonLog, declare_parameters, run_node
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from ff_teleop import (
     RelativeReference,
     Resolution,
@@ -72,6 +72,7 @@ PARAMS = (
     Param("tracking_gain", [2.0, 2.0, 2.0, 2.0, 2.0, 2.0], "diagonal K of eq. (13), 1/s (linear x3, angular x3)"),
     Param("target_urdf", "", "URDF of the target (geometry, docking frame); empty = the reference target"),
     Param("world_frame", "world", "frame of poses and world-frame twists"),
+    REJECTION_LOG_PARAM,
 )
 
 
@@ -107,7 +108,7 @@ class TeleopNode(Node):
         self.stale_since = None
         self.rates_at_stale = np.zeros(self.robot.n)
         self.last_rates = np.zeros(self.robot.n)
-        self.reject = ReasonLog(self.get_logger().warning)
+        self.reject = ReasonLog(self.get_logger().warning, params["log_throttle_period"])
 
         self.command_pub = self.create_publisher(Float64MultiArray, "joint_velocity_commands", 10)
         self.status_pub = self.create_publisher(TeleopStatus, "~/status", 10)

@@ -1,0 +1,301 @@
+"""The cost of the paper's Figure 3: how far the chaser tracks the docking point from a start q0.
+
+From q0 (and the base pose it implies) the tracking loop runs what ff_sim + ff_teleop run in
+tracking mode, step by step:
+
+1. the desired end-effector pose and twist on the target's moving docking frame
+   (:func:`ff_teleop.docking_frame`), the target a torque-free spinning body (ff_kinematics);
+2. v_E = v_d + K e, eq. (13), with the quaternion orientation error, and the joint rates of eq. (3)
+   with the null-space objectives: :meth:`ff_teleop.Resolver.track`, configured by
+   :meth:`PlanningProblem.resolver_config`;
+3. the plant: joint rates saturated and stopped on the limits as ff_sim does
+   (:func:`ff_kinematics.simulation.plant_joint_rates`), then the momentum-conserving update of q and
+   of the base pose (:func:`ff_kinematics.integrate`).
+
+Tracking stops when the first constraint is exceeded: joint limits, joint rate, chaser-target distance,
+manipulability. Each is a margin g(state) >= 0; the crossing g = 0 is interpolated linearly between
+the last step inside and the first outside (for the joint limits, along the step's commanded motion,
+which is linear in time), so the arc is a continuous function of q0 and finite differences see a slope.
+Without it the arc is a staircase of dt-sized steps, flat almost everywhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+from ff_kinematics import TumblingTarget, integrate
+from ff_kinematics.simulation import plant_joint_rates
+from ff_teleop import Resolver, Status, docking_frame, tracking_gain
+
+from ff_planner.problem import PlanningProblem, reference_robot
+
+
+class StopReason(enum.Enum):
+    """Why tracking ended (the constraint that was exceeded first, or the arc cap)."""
+
+    JOINT_LIMIT = "joint_limit"
+    JOINT_RATE = "joint_rate"
+    DISTANCE = "distance"
+    MANIPULABILITY = "manipulability"
+    ARC_CAP = "arc_cap"
+    RESOLVER = "resolver"
+    """The resolver refused the state (e.g. the pure pseudo-inverse (2) does not exist there)."""
+
+
+CONSTRAINTS = (StopReason.JOINT_LIMIT, StopReason.JOINT_RATE, StopReason.DISTANCE, StopReason.MANIPULABILITY)
+"""Order of the entries of a margin vector."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingResult:
+    """The cost of one start: arc tracked, why and when it stopped."""
+
+    arc_deg: float
+    """Arc (deg) of the docking point's circle tracked until the stop, capped at max_arc_deg."""
+    stop_reason: StopReason
+    stop_time: float
+    """Simulated time (s) of the stop (interpolated between steps)."""
+    initial_margins: np.ndarray
+    """Margins (4,) at t = 0 in :data:`CONSTRAINTS` order: rad, 1 - rate/limit, m, manipulability."""
+    steps: int
+    """Tracking steps simulated (resolver calls)."""
+    detail: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingTrajectory:
+    """A tracking simulation sampled at every step up to the stop, for plots and checks."""
+
+    result: TrackingResult
+    time: np.ndarray
+    """(K,) s."""
+    q: np.ndarray
+    """(K, n) rad."""
+    base_pose: np.ndarray
+    """(K, 7) world."""
+    joint_rates: np.ndarray
+    """(K, n) rad/s the resolver commanded at each step (before the plant's saturation)."""
+    rate_ratio: np.ndarray
+    """(K,) max_i |q̇_i| / limit_i."""
+    manipulability: np.ndarray
+    distance: np.ndarray
+    """(K,) m, chaser-target."""
+    position_error: np.ndarray
+    """(K,) m, |p_desired - p_ee|."""
+    orientation_error: np.ndarray
+    """(K,) rad."""
+
+    @property
+    def base_attitude_change(self) -> np.ndarray:
+        """(K,) rad: rotation angle of the base attitude relative to its initial attitude."""
+        return attitude_change(self.base_pose)
+
+
+def attitude_change(poses: np.ndarray) -> np.ndarray:
+    """Rotation angle (rad) of each pose's attitude relative to the first: 2 acos |<q_0, q_k>|."""
+    quaternions = np.asarray(poses)[:, 3:]
+    cosine = np.clip(np.abs(quaternions @ quaternions[0]), 0.0, 1.0)
+    return 2.0 * np.arccos(cosine)
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """The desired motion, sampled at the tracking steps (it does not depend on the chaser)."""
+
+    time: np.ndarray
+    target_pose: np.ndarray
+    desired_pose: np.ndarray
+    desired_twist: np.ndarray
+
+    @classmethod
+    def of(cls, problem: PlanningProblem) -> Reference:
+        """Steps 0..N with N dt >= the time to the arc cap. A uniform spin about a principal axis keeps
+        the body rate constant, so one RKMK step per tracking step is exact."""
+        steps = math.ceil(problem.duration / problem.dt - 1e-9)
+        target = TumblingTarget.uniform_spin(
+            problem.satellite, problem.target_pose(), problem.spin_rate, problem.spin_axis, max_step=problem.dt
+        )
+        docking_point = problem.docking_point_in_target()
+        orientation = np.array(problem.relative_orientation)
+        target_poses, desired_poses, desired_twists = [], [], []
+        for _ in range(steps + 1):
+            target_pose = target.pose()
+            pose, twist = docking_frame(target_pose, target.twist(), docking_point, orientation)
+            target_poses.append(target_pose)
+            desired_poses.append(pose)
+            desired_twists.append(twist)
+            target.step(problem.dt)
+        return cls(
+            time=problem.dt * np.arange(steps + 1),
+            target_pose=np.array(target_poses),
+            desired_pose=np.array(desired_poses),
+            desired_twist=np.array(desired_twists),
+        )
+
+
+class TrackingCost:
+    """Figure 3's cost function for one problem. Not re-entrant: one instance per thread or process.
+
+    >>> from ff_planner.problem import FIGURE_4_SETS, PlanningProblem
+    >>> cost = TrackingCost(PlanningProblem(max_arc_deg=10.0))
+    >>> cost.evaluate(FIGURE_4_SETS[0]).stop_reason.value  # the paper's set 1 puts our base inside the target
+    'distance'
+    """
+
+    def __init__(self, problem: PlanningProblem):
+        self.problem = problem
+        self.robot = robot = reference_robot(problem.robot)
+        self.resolver = Resolver(robot, problem.resolver_config(), problem.satellite)
+        self.gain = tracking_gain(problem.tracking_gain)
+        self.reference = Reference.of(problem)
+        self.lower, self.upper = problem.lower, problem.upper
+        self.evaluations = 0
+        """Tracking simulations run (calls of :meth:`evaluate`)."""
+
+    # --------------------------------------------------------------------------------- margins
+    def _joint_margin(self, q: np.ndarray) -> float:
+        """Distance (rad) of the nearest joint to its nearest limit; negative outside."""
+        return min(float((q - self.lower).min()), float((self.upper - q).min()))
+
+    def _margins(self, q: np.ndarray, resolution, previous: list[float] | None) -> list[float]:
+        """Margins of the four constraints at one step, :data:`CONSTRAINTS` order.
+
+        When the library could not compute the distance this cycle (the resolver then leaves the
+        objective out and reports ``inf``), the last known margin stands in for it.
+        """
+        problem = self.problem
+        distance = resolution.min_distance - problem.min_distance
+        if not math.isfinite(distance):
+            distance = math.inf if previous is None else previous[2]
+        return [
+            self._joint_margin(q),
+            1.0 - resolution.rate_ratio,
+            distance,
+            resolution.manipulability - problem.min_manipulability,
+        ]
+
+    def _resolve(self, k: int, q: np.ndarray, base_pose: np.ndarray):
+        reference = self.reference
+        return self.resolver.track(
+            q,
+            base_pose,
+            reference.desired_pose[k],
+            reference.desired_twist[k],
+            self.gain,
+            reference.target_pose[k],
+        )
+
+    def initial_margins(self, q0) -> np.ndarray:
+        """The constraint margins (4,) at t = 0 (one resolver call): the inequalities given to SQP."""
+        q0 = np.asarray(q0, dtype=float)
+        resolution = self._resolve(0, q0, self.problem.base_pose(q0))
+        return np.array(self._margins(q0, resolution, None))
+
+    # ------------------------------------------------------------------------------ simulation
+    def evaluate(self, q0) -> TrackingResult:
+        """Track from q0 until a constraint is exceeded (or the cap); the cost of Figure 3."""
+        return self._track(q0, None)
+
+    def trajectory(self, q0) -> TrackingTrajectory:
+        """As :meth:`evaluate`, also returning every step's state and constraint values."""
+        samples: dict[str, list] = {name: [] for name in _SAMPLED}
+        result = self._track(q0, samples)
+        arrays = {name: np.array(values) for name, values in samples.items()}
+        return TrackingTrajectory(result=result, **arrays)
+
+    def _track(self, q0, samples: dict | None) -> TrackingResult:
+        problem, robot, reference = self.problem, self.robot, self.reference
+        self.evaluations += 1
+        q = np.asarray(q0, dtype=float)
+        if q.shape != (robot.n,) or not np.isfinite(q).all():
+            raise ValueError(f"q0 must be {robot.n} finite joint values, got {q.tolist()}")
+        base_pose = problem.base_pose(q)
+        dt, cap = problem.dt, problem.duration
+        initial = previous = None
+        for k in range(reference.time.size):
+            t = float(reference.time[k])
+            resolution = self._resolve(k, q, base_pose)
+            margins = self._margins(q, resolution, previous)
+            if samples is not None:
+                _sample(samples, t, q, base_pose, resolution)
+            if initial is None:
+                initial = np.array(margins)
+            refused = resolution.status in (Status.INVALID_COMMAND, Status.HALT_FOR_SINGULARITY)
+            if refused:
+                return self._result(t, StopReason.RESOLVER, initial, k + 1, resolution.text)
+            violated = [i for i, margin in enumerate(margins) if margin < 0.0]
+            if violated:
+                if previous is None:  # already outside at t = 0
+                    worst = min(violated, key=lambda i: margins[i])
+                    return self._result(0.0, CONSTRAINTS[worst], initial, k + 1)
+                crossings = [(t - dt + dt * _zero_fraction(previous[i], margins[i]), i) for i in violated]
+                stop, i = min(crossings)
+                return self._result(stop, CONSTRAINTS[i], initial, k + 1)
+            if t >= cap:
+                return self._result(cap, StopReason.ARC_CAP, initial, k + 1)
+            # A joint reaching its limit within this step, along the commanded (linear) motion.
+            commanded = resolution.joint_rates
+            ahead = self._joint_margin(q + dt * commanded)
+            if ahead < 0.0:
+                return self._result(t + dt * _zero_fraction(margins[0], ahead), StopReason.JOINT_LIMIT, initial, k + 1)
+            rates = plant_joint_rates(q, commanded, robot.lower, robot.upper, robot.velocity_limits, dt)
+            q, base_pose = integrate(robot, q, base_pose, rates, dt, method=problem.integration_method)
+            previous = margins
+        raise AssertionError("the reference covers the arc cap, so the loop returns before its end")
+
+    def _result(
+        self, stop_time: float, reason: StopReason, initial: np.ndarray, steps: int, detail: str = ""
+    ) -> TrackingResult:
+        cap = self.problem.duration
+        if stop_time > cap:
+            stop_time, reason = cap, StopReason.ARC_CAP
+        return TrackingResult(
+            arc_deg=math.degrees(self.problem.spin_rate * stop_time),
+            stop_reason=reason,
+            stop_time=stop_time,
+            initial_margins=initial,
+            steps=steps,
+            detail=detail,
+        )
+
+
+_SAMPLED = (
+    "time",
+    "q",
+    "base_pose",
+    "joint_rates",
+    "rate_ratio",
+    "manipulability",
+    "distance",
+    "position_error",
+    "orientation_error",
+)
+
+
+def _sample(samples: dict, t: float, q: np.ndarray, base_pose: np.ndarray, resolution) -> None:
+    for name, value in zip(
+        _SAMPLED,
+        (
+            t,
+            q.copy(),
+            base_pose.copy(),
+            resolution.joint_rates.copy(),
+            resolution.rate_ratio,
+            resolution.manipulability,
+            resolution.min_distance,
+            resolution.position_error,
+            resolution.orientation_error,
+        ),
+        strict=True,
+    ):
+        samples[name].append(value)
+
+
+def _zero_fraction(before: float, after: float) -> float:
+    """Where in [0, 1] a margin going linearly from ``before`` >= 0 to ``after`` < 0 crosses zero.
+
+    An unknown ``before`` (inf: never measured) puts the crossing at the end of the step."""
+    return before / (before - after) if math.isfinite(before) else 1.0

@@ -20,7 +20,9 @@ def format_table(rows: list[dict]) -> str:
     widths = [max(len(column), *(len(line[i]) for line in cells)) for i, column in enumerate(columns)]
     lines = [" | ".join(column.ljust(width) for column, width in zip(columns, widths, strict=True))]
     lines.append("-|-".join("-" * width for width in widths))
-    lines += [" | ".join(cell.ljust(width) for cell, width in zip(line, widths, strict=True)) for line in cells]
+    lines += [
+        " | ".join(cell.ljust(width) for cell, width in zip(line, widths, strict=True)) for line in cells
+    ]
     return "\n".join(lines)
 
 

@@ -79,7 +79,9 @@ class NodeProcess:
                 if remaining <= 0 or self._ended:
                     break
                 self._changed.wait(remaining)
-        raise AssertionError(f"no line matching {pattern!r} within {timeout} s; output:\n{''.join(self.lines)}")
+        raise AssertionError(
+            f"no line matching {pattern!r} within {timeout} s; output:\n{''.join(self.lines)}"
+        )
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int:
         if self.process.poll() is None:

@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 import rclpy
+from ff_msgs.msg import Jacobian
+from ff_msgs_py.convert import array_to_pose, msg_to_jacobian
 from geometry_msgs.msg import PoseStamped
 from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from ff_kinematics import FreeFloatingRobot
-from ff_msgs.msg import Jacobian
-from ff_msgs_py.convert import array_to_pose, msg_to_jacobian
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
 JACOBIAN_TOPIC = "/ff_kinematics/generalized_jacobian"
@@ -177,6 +177,8 @@ def test_joint_state_is_paired_with_the_base_pose_of_its_stamp(bench):
     # The next instant's pose is the latest; the joint state of 300 s still gets the pose of 300 s.
     count = len(received)
     joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=300))
-    spin_until(node, lambda: any(m.header.stamp.sec == 300 for m in received[count:]), what="the 300 s Jacobian")
+    spin_until(
+        node, lambda: any(m.header.stamp.sec == 300 for m in received[count:]), what="the 300 s Jacobian"
+    )
     (answer,) = [m for m in received[count:] if m.header.stamp.sec == 300]
     np.testing.assert_allclose(msg_to_jacobian(answer), expected_300, atol=1e-12)

@@ -5,9 +5,8 @@ import sys
 import textwrap
 
 import pytest
-from ros_helpers import NodeProcess
-
 from ff_msgs_py.launch import LaunchError, load_description
+from ros_helpers import NodeProcess
 
 # A process that announces itself, then waits for SIGINT and reports that it got it.
 WAITER = textwrap.dedent(

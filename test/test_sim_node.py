@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 import rclpy
+from ff_msgs.srv import ResetSimulation
+from ff_msgs_py.convert import float64_multi_array, pose_to_array, twist_to_array
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ff_kinematics import FreeFloatingRobot
-from ff_msgs.srv import ResetSimulation
-from ff_msgs_py.convert import float64_multi_array, pose_to_array, twist_to_array
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
 RATE = 100.0

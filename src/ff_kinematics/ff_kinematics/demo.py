@@ -36,8 +36,8 @@ class MomentumSeries:
 
 def momentum_series(robot: FreeFloatingRobot, bag_dir: pathlib.Path) -> MomentumSeries:
     """Recompute momentum and CoM from the bag's joint states, base poses and base twists of equal stamps."""
-    from ff_msgs_py.messages import decoded_messages
     from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array, twist_to_array
+    from ff_msgs_py.messages import decoded_messages
 
     by_stamp: dict[str, dict] = {"/joint_states": {}, "/base_pose": {}, "/base_twist": {}}
     manipulability = []
@@ -47,7 +47,9 @@ def momentum_series(robot: FreeFloatingRobot, bag_dir: pathlib.Path) -> Momentum
         else:
             stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
             by_stamp[topic][stamp] = message
-    stamps = sorted(set(by_stamp["/joint_states"]) & set(by_stamp["/base_pose"]) & set(by_stamp["/base_twist"]))
+    stamps = sorted(
+        set(by_stamp["/joint_states"]) & set(by_stamp["/base_pose"]) & set(by_stamp["/base_twist"])
+    )
     if not stamps:
         raise RuntimeError(f"{bag_dir}: no instant with a joint state, base pose and base twist recorded")
     rows = []
@@ -67,7 +69,9 @@ def momentum_series(robot: FreeFloatingRobot, bag_dir: pathlib.Path) -> Momentum
 
 
 def print_summary(series: MomentumSeries, every: float = 2.0) -> None:
-    print(f"{'t (s)':>7} {'manipulability':>15} {'|P| (N s)':>11} {'|L| (N m s)':>12} {'CoM drift (m)':>14} {'max |q̇| (deg/s)':>17}")
+    print(
+        f"{'t (s)':>7} {'manipulability':>15} {'|P| (N s)':>11} {'|L| (N m s)':>12} {'CoM drift (m)':>14} {'max |q̇| (deg/s)':>17}"
+    )
     for t in np.arange(0.0, series.time[-1] + 1e-9, every):
         i = int(np.searchsorted(series.time, t))
         j = min(int(np.searchsorted(series.manipulability_time, t)), len(series.manipulability) - 1)
@@ -106,7 +110,6 @@ def plot(series: MomentumSeries, path: pathlib.Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from ament_index_python.packages import get_package_share_directory
-
     from ff_msgs_py.launch import Launcher, load_description
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

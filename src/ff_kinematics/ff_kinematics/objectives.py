@@ -125,6 +125,9 @@ _DISTANCE_REQUEST = coal.DistanceRequest()
 # GJK's witness points on curved shapes converge much more slowly than the distance (a 1e-10 tolerance
 # leaves them ~1e-5 m off, i.e. a 1e-5 relative error in the gradient's normal); 1e-14 costs no more time.
 _DISTANCE_REQUEST.gjk_tolerance = 1e-14
+# At that tolerance GJK/EPA has been seen to fail outright (distance -1.8e308, NaN witnesses) on a pose
+# 1.39 m apart that the default request solves; such a result is retried with the default request.
+_FALLBACK_DISTANCE_REQUEST = coal.DistanceRequest()
 
 
 def satellite_closest_points(
@@ -153,6 +156,16 @@ def satellite_closest_points(
             distance = coal.distance(
                 shape, chaser_transform, target_shape, target_transform, _DISTANCE_REQUEST, result
             )
+            if not (np.isfinite(distance) and np.isfinite(result.getNearestPoint1()).all()):
+                result = coal.DistanceResult()
+                distance = coal.distance(
+                    shape,
+                    chaser_transform,
+                    target_shape,
+                    target_transform,
+                    _FALLBACK_DISTANCE_REQUEST,
+                    result,
+                )
             if best is None or distance < best.distance:
                 best = ClosestPoints(
                     distance=float(distance),

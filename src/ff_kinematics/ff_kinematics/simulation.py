@@ -81,7 +81,11 @@ class Simulation:
         self._command_time = self.time
 
     def step(self, dt: float) -> None:
-        command = self._command if self.time - self._command_time <= self.command_timeout else np.zeros(self.robot.n)
+        command = (
+            self._command
+            if self.time - self._command_time <= self.command_timeout
+            else np.zeros(self.robot.n)
+        )
         robot, state = self.robot, self.state
         rates = plant_joint_rates(state.q, command, robot.lower, robot.upper, robot.velocity_limits, dt)
         q, base_pose = integrate(robot, state.q, state.base_pose, rates, dt, self.momentum)
@@ -90,6 +94,8 @@ class Simulation:
         self.time += dt
 
 
-def sinusoidal_joint_rates(t: float, amplitudes: np.ndarray, periods: np.ndarray, phases: np.ndarray) -> np.ndarray:
+def sinusoidal_joint_rates(
+    t: float, amplitudes: np.ndarray, periods: np.ndarray, phases: np.ndarray
+) -> np.ndarray:
     """A scripted joint motion: q̇_i(t) = a_i sin(2π t / T_i + φ_i), rad/s; each joint's rate stays within a_i."""
     return amplitudes * np.sin(2.0 * np.pi * t / periods + phases)

@@ -226,6 +226,18 @@ class SingularRegions:
             raise ValueError(f"not a singular-regions JSON document: {error!r}") from None
 
 
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of two (N, 3) arrays."""
+    return np.column_stack(
+        (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (numpy's cross costs ~40 us per call on tiny arrays)."""
+    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+
+
 def _stack(arrays: list[np.ndarray], width: int) -> np.ndarray:
     return np.concatenate(arrays) if arrays else np.zeros((0, width))
 
@@ -337,7 +349,9 @@ def _distance_to_polyline(vertices: np.ndarray, point: np.ndarray) -> float:
         return float(np.linalg.norm(vertices[0] - point))
     start, segment = vertices[:-1], np.diff(vertices, axis=0)
     length_squared = np.einsum("ij,ij->i", segment, segment)
-    along = np.einsum("ij,ij->i", point - start, segment) / np.where(length_squared > 0.0, length_squared, 1.0)
+    along = np.einsum("ij,ij->i", point - start, segment) / np.where(
+        length_squared > 0.0, length_squared, 1.0
+    )
     nearest = start + np.clip(along, 0.0, 1.0)[:, None] * segment
     return float(np.sqrt(np.einsum("ij,ij->i", nearest - point, nearest - point).min()))
 
@@ -385,7 +399,9 @@ class _ColumnModel:
         """A joint's axis in its own frame, from its Pinocchio Jacobian column; revolute joints only."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, self.configuration)
-        column = pin.getJointJacobian(model, data, joint_id, pin.ReferenceFrame.LOCAL)[:, model.idx_vs[joint_id]]
+        column = pin.getJointJacobian(model, data, joint_id, pin.ReferenceFrame.LOCAL)[
+            :, model.idx_vs[joint_id]
+        ]
         if np.linalg.norm(column[:3]) > 1e-12 or abs(np.linalg.norm(column[3:]) - 1.0) > 1e-9:
             raise ValueError(
                 f"joint {model.names[joint_id]!r} is not revolute about an axis through its origin; "
@@ -404,46 +420,54 @@ class _ColumnModel:
         pin.centerOfMass(self.model, self.data, configuration, True)
         return self.data
 
-    def _before(self, data, k: int) -> tuple[np.ndarray, float]:
-        """(m*_{k-1} C*_{k-1}, m*_{k-1}): first moment and mass of the bodies before arm joint k (0-based)."""
-        joint_id = self.arm_joint_ids[k]
-        subtree_mass = data.mass[joint_id]
-        moment = data.mass[0] * data.com[0] - subtree_mass * data.oMi[joint_id].act(data.com[joint_id])
-        return moment, data.mass[0] - subtree_mass
+    def _kinematics(self, data, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For arm joints 0..count-1 (0-based), in base_link: axes z_k, points P_k, and the first moment
+        m*_{k-1} C*_{k-1} and mass m*_{k-1} of the bodies before each (everything minus its subtree)."""
+        axes, points, moments, masses = (np.empty((count, 3)), np.empty((count, 3)), np.empty((count, 3)),
+                                         np.empty(count))
+        total_mass = data.mass[0]
+        total_moment = total_mass * data.com[0]
+        for k in range(count):
+            joint_id = self.arm_joint_ids[k]
+            placement = data.oMi[joint_id]
+            rotation, point = placement.rotation, placement.translation
+            subtree_mass = data.mass[joint_id]
+            axes[k] = rotation @ self.local_axes[k]
+            points[k] = point
+            moments[k] = total_moment - subtree_mass * (rotation @ data.com[joint_id] + point)
+            masses[k] = total_mass - subtree_mass
+        return axes, points, moments, masses
 
-    def _column(self, data, k: int) -> np.ndarray:
-        """Column k (0-based) of L in base_link axes: m*_{k-1} z_k x (C*_{k-1} - P_k), eq. (10)."""
-        placement = data.oMi[self.arm_joint_ids[k]]
-        moment, mass = self._before(data, k)
-        return np.cross(placement.rotation @ self.local_axes[k], moment - mass * placement.translation)
+    @staticmethod
+    def _columns_from(axes, points, moments, masses) -> np.ndarray:
+        """Eq. (10) for each joint k: m*_{k-1} z_k x (C*_{k-1} - P_k) (rows, base_link axes)."""
+        return _cross_rows(axes, moments - masses[:, None] * points)
 
     def columns(self, arm_q: np.ndarray) -> np.ndarray:
         """L (3, n_arm) in the paper frame's axes, eq. (10)."""
         data = self._evaluate(arm_q)
-        return self.frame.axes @ np.array([self._column(data, k) for k in range(self.n_arm)]).T
+        return self.frame.axes @ self._columns_from(*self._kinematics(data, self.n_arm)).T
 
-    def _rotating_column(self, data, k: int) -> np.ndarray:
-        """(A, B, C) (3, 3) with column k+1 = A + B cos t + C sin t when q_k = t (data at q_k = 0).
+    @staticmethod
+    def _rotating_column(axes, points, moments, masses) -> np.ndarray:
+        """(A, B, C) (3, 3) with column k+1 = A + B cos t + C sin t when q_k = t, from the kinematics of
+        joints 0..k+1 at q_k = 0 (rows k and k+1 used).
 
         Joint k turns the bodies beyond it by R(t) about its axis u through P_k, so with F the moment of
         the bodies before joint k about P_k (column k = u x F) and G that of the rest about P_k, column
         k+1 is (R z) x (F + R G) = (R z) x F + R (z x G), z the axis of joint k+1 at t = 0, and
         R v = (u.v) u + cos t (v - (u.v) u) + sin t (u x v).
         """
-        placement = data.oMi[self.arm_joint_ids[k]]
-        following = data.oMi[self.arm_joint_ids[k + 1]]
-        u, point = placement.rotation @ self.local_axes[k], placement.translation
-        z = following.rotation @ self.local_axes[k + 1]
-        moment_k, mass_k = self._before(data, k)
-        moment_next, mass_next = self._before(data, k + 1)
-        fixed = moment_k - mass_k * point
-        turning = (moment_next - moment_k) - (mass_next - mass_k) * point - mass_next * (following.translation - point)
-        w = np.cross(z, turning)
+        u, z = axes[-2], axes[-1]
+        point, following = points[-2], points[-1]
+        fixed = moments[-2] - masses[-2] * point
+        turning = (moments[-1] - moments[-2]) - (masses[-1] - masses[-2]) * point - masses[-1] * (following - point)
+        w = _cross(z, turning)
         return np.array(
             [
-                (u @ z) * np.cross(u, fixed) + (u @ w) * u,
-                np.cross(z - (u @ z) * u, fixed) + w - (u @ w) * u,
-                np.cross(np.cross(u, z), fixed) + np.cross(u, w),
+                (u @ z) * _cross(u, fixed) + (u @ w) * u,
+                _cross(z - (u @ z) * u, fixed) + w - (u @ w) * u,
+                _cross(_cross(u, z), fixed) + _cross(u, w),
             ]
         )
 
@@ -456,10 +480,9 @@ class _ColumnModel:
         arm_q = np.zeros(self.n_arm)
         for i in np.flatnonzero(~np.isnan(nodes).any(axis=1)):
             arm_q[:k] = nodes[i]
-            data = self._evaluate(arm_q)
-            for j in range(1, k + 1):
-                pairs[i, j - 1] = self.xz @ self._column(data, j)
-            terms[i] = self._rotating_column(data, k) @ self.xz.T
+            kinematics = self._kinematics(self._evaluate(arm_q), k + 2)
+            pairs[i] = self._columns_from(*(array[1 : k + 1] for array in kinematics)) @ self.xz.T
+            terms[i] = self._rotating_column(*kinematics) @ self.xz.T
         return pairs, terms
 
     def _axis_point_in_joint_frame(self) -> np.ndarray:
@@ -496,13 +519,10 @@ class _ColumnModel:
         return lower[:-1], upper[:-1]
 
     def _paper_frame(self) -> PaperFrame:
-        data = self._evaluate(np.zeros(self.n_arm))
-        first = self.arm_joint_ids[0]
-        placement = data.oMi[first]
-        moment, base_mass = self._before(data, 0)
-        base_com = moment / base_mass
-        z0 = placement.rotation @ self.local_axes[0]
-        point = placement.translation
+        axes, points, moments, masses = self._kinematics(self._evaluate(np.zeros(self.n_arm)), 1)
+        base_mass = float(masses[0])
+        base_com = moments[0] / base_mass
+        z0, point = axes[0], points[0]
         origin = point + z0 * float(z0 @ (base_com - point))
         offset = float(np.linalg.norm(base_com - origin))
         if offset < A0_TOLERANCE:
@@ -512,7 +532,7 @@ class _ColumnModel:
                 "perpendicular from B to that axis) does not exist and L's first column vanishes"
             )
         x0 = (base_com - origin) / offset
-        axes = np.array([x0, np.cross(z0, x0), z0])
+        axes = np.array([x0, _cross(z0, x0), z0])
         return PaperFrame(origin, axes, base_com, float(base_mass), offset)
 
     def _check_wheel(self, joint_id: int) -> None:
@@ -612,7 +632,9 @@ class _Sweep:
 class _StratifiedChain:
     """Section 4.3's iteration, over all pieces of the singular set (see the module docstring)."""
 
-    def __init__(self, model: _ColumnModel, lower: np.ndarray, upper: np.ndarray, max_step: float, wire: float):
+    def __init__(
+        self, model: _ColumnModel, lower: np.ndarray, upper: np.ndarray, max_step: float, wire: float
+    ):
         self.model = model
         self.lower = lower
         self.upper = upper
@@ -695,6 +717,7 @@ class _StratifiedChain:
             nodes = np.column_stack([np.repeat(nodes, 2, axis=0), roots.ravel()])
             tails = np.repeat(tails, 2)
             tails[1::2] = self.depth
+
         def per_sample(arrays, dtype):
             if not arrays:
                 return np.zeros((count, 0), dtype=dtype)
@@ -764,8 +787,10 @@ class _StratifiedChain:
             differ = first[1] ^ second[1]
             return first[2:] == second[2:] and differ != 0 and differ & (differ - 1) == 0
 
-        return [(points, family.level, tail, dimension) for points, _, tail, dimension in
-                _join_ends(runs, self.max_step, fold_partners)]
+        return [
+            (points, family.level, tail, dimension)
+            for points, _, tail, dimension in _join_ends(runs, self.max_step, fold_partners)
+        ]
 
     # -- where deeper joints become free: new families and free tails
     def _spawn(self, family: _Family, sweep: _Sweep) -> tuple[list[_Family], list[tuple[tuple, np.ndarray]]]:
@@ -925,4 +950,6 @@ def _join_ends(curves: list[tuple], reach: float, joinable) -> list[tuple]:
 
 def _chain_points(points: np.ndarray, reach: float) -> list[np.ndarray]:
     """Order isolated points into polylines by joining nearest ends closer than ``reach``."""
-    return [curve[0] for curve in _join_ends([(point[None, :],) for point in points], reach, lambda a, b: True)]
+    return [
+        curve[0] for curve in _join_ends([(point[None, :],) for point in points], reach, lambda a, b: True)
+    ]

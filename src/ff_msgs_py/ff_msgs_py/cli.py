@@ -20,7 +20,9 @@ SUBCOMMAND_MODULES = (
 
 
 def build_parser(argv: list[str]) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ff", description="Tools of the ff free-floating tele-operation suite.")
+    parser = argparse.ArgumentParser(
+        prog="ff", description="Tools of the ff free-floating tele-operation suite."
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     wanted = argv[0] if argv and not argv[0].startswith("-") else None
     registered = set()

@@ -11,11 +11,11 @@ can log it and publish nothing.
 from collections.abc import Sequence
 
 import numpy as np
+from ff_msgs.msg import Jacobian
 from geometry_msgs.msg import Pose, PoseStamped, Twist, TwistStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ff_msgs.msg import Jacobian
 
 def _finite(name: str, values: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(values)):
@@ -61,7 +61,9 @@ def joint_positions_to_array(message: JointState, joint_names: Sequence[str]) ->
     return joint_state_to_arrays(message, joint_names)[0]
 
 
-def joint_state_to_arrays(message: JointState, joint_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray | None]:
+def joint_state_to_arrays(
+    message: JointState, joint_names: Sequence[str]
+) -> tuple[np.ndarray, np.ndarray | None]:
     """(positions, velocities or None) of ``joint_names`` from a JointState, matched by name.
 
     The message must name each joint exactly once and nothing else; positions must be finite;
@@ -91,7 +93,9 @@ def float64_multi_array(values: Sequence[float], label: str = "") -> Float64Mult
     message = Float64MultiArray()
     message.data = [float(v) for v in values]
     if label:
-        message.layout.dim = [MultiArrayDimension(label=label, size=len(message.data), stride=len(message.data))]
+        message.layout.dim = [
+            MultiArrayDimension(label=label, size=len(message.data), stride=len(message.data))
+        ]
     return message
 
 

@@ -61,7 +61,9 @@ def substitute(text: str, variables: dict[str, str]) -> str:
                 raise LaunchError(f"$(env {name}): environment variable {name} is not set")
             return default
         if name not in variables:
-            raise LaunchError(f"$(var {name}): no argument {name!r} (known: {', '.join(variables) or 'none'})")
+            raise LaunchError(
+                f"$(var {name}): no argument {name!r} (known: {', '.join(variables) or 'none'})"
+            )
         return variables[name]
 
     return _SUBSTITUTION.sub(expand, text)
@@ -73,7 +75,9 @@ def package_share(package: str) -> str:
     try:
         return get_package_share_directory(package)
     except PackageNotFoundError as error:
-        raise LaunchError(f"package {package!r} not found on AMENT_PREFIX_PATH; is install/setup.bash sourced?") from error
+        raise LaunchError(
+            f"package {package!r} not found on AMENT_PREFIX_PATH; is install/setup.bash sourced?"
+        ) from error
 
 
 def package_executable(package: str, executable: str) -> str:
@@ -83,7 +87,9 @@ def package_executable(package: str, executable: str) -> str:
     try:
         prefix = get_package_prefix(package)
     except PackageNotFoundError as error:
-        raise LaunchError(f"package {package!r} not found on AMENT_PREFIX_PATH; is install/setup.bash sourced?") from error
+        raise LaunchError(
+            f"package {package!r} not found on AMENT_PREFIX_PATH; is install/setup.bash sourced?"
+        ) from error
     path = pathlib.Path(prefix, "lib", package, executable)
     if not os.access(path, os.X_OK):
         raise LaunchError(f"package {package!r} has no executable {executable!r} (looked for {path})")
@@ -158,14 +164,18 @@ def load_description(path: str, overrides: dict[str, str]) -> list[ProcessSpec]:
     for index, process in enumerate(processes):
         for waited, _ in process.wait_for:
             if waited not in names[:index]:
-                raise LaunchError(f"{path}: process {process.name!r} waits for {waited!r}, which does not start before it")
+                raise LaunchError(
+                    f"{path}: process {process.name!r} waits for {waited!r}, which does not start before it"
+                )
     return processes
 
 
 class Launcher:
     """Runs processes, prefixes and forwards their output, and shuts them all down together."""
 
-    def __init__(self, processes: list[ProcessSpec], grace: float = 5.0, output=None, ready_timeout: float = 60.0):
+    def __init__(
+        self, processes: list[ProcessSpec], grace: float = 5.0, output=None, ready_timeout: float = 60.0
+    ):
         self._specs = processes
         self._grace = grace
         self._ready_timeout = ready_timeout
@@ -300,6 +310,10 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser("launch", help="start a set of nodes from a YAML launch description")
     parser.add_argument("file", help="launch description (YAML)")
     parser.add_argument("arguments", nargs="*", metavar="name:=value", help="override a declared argument")
-    parser.add_argument("--duration", type=float, default=None, help="stop everything after this many seconds")
-    parser.add_argument("--grace", type=float, default=5.0, help="seconds between SIGINT, SIGTERM and SIGKILL")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="stop everything after this many seconds"
+    )
+    parser.add_argument(
+        "--grace", type=float, default=5.0, help="seconds between SIGINT, SIGTERM and SIGKILL"
+    )
     parser.set_defaults(func=_run)

@@ -32,10 +32,14 @@ class Param:
     read_only: bool = True
 
     def descriptor(self) -> ParameterDescriptor:
-        descriptor = ParameterDescriptor(name=self.name, description=self.description, read_only=self.read_only)
+        descriptor = ParameterDescriptor(
+            name=self.name, description=self.description, read_only=self.read_only
+        )
         if isinstance(self.default, list | tuple):
             if not self.default:
-                raise ValueError(f"parameter {self.name}: an array default must not be empty (its type is taken from it)")
+                raise ValueError(
+                    f"parameter {self.name}: an array default must not be empty (its type is taken from it)"
+                )
             descriptor.type = _ARRAY_TYPES[type(self.default[0])]
         else:
             descriptor.type = _TYPES[type(self.default)]
@@ -57,13 +61,20 @@ def declare_parameters(node, params: Sequence[Param]) -> dict[str, object]:
         value = node.declare_parameter(param.name, default, param.descriptor()).value
         for bound, check in ((param.minimum, lambda v, b: v >= b), (param.maximum, lambda v, b: v <= b)):
             if bound is not None and not isinstance(value, list) and not check(value, bound):
-                raise ValueError(f"parameter {param.name}={value} is outside [{param.minimum}, {param.maximum}]")
-        values[param.name] = list(value) if isinstance(value, list | tuple) or hasattr(value, "tolist") else value
+                raise ValueError(
+                    f"parameter {param.name}={value} is outside [{param.minimum}, {param.maximum}]"
+                )
+        values[param.name] = (
+            list(value) if isinstance(value, list | tuple) or hasattr(value, "tolist") else value
+        )
     return values
 
 
 REJECTION_LOG_PARAM = Param(
-    "log_throttle_period", 1.0, "s between two log lines of the same rejection reason (0: log every one)", minimum=0.0
+    "log_throttle_period",
+    1.0,
+    "s between two log lines of the same rejection reason (0: log every one)",
+    minimum=0.0,
 )
 
 

@@ -26,11 +26,11 @@ import enum
 import math
 
 import numpy as np
-from ff_kinematics import TumblingTarget, integrate
 from ff_kinematics.simulation import plant_joint_rates
-from ff_teleop import Resolver, Status, docking_frame, tracking_gain
 
+from ff_kinematics import TumblingTarget, integrate
 from ff_planner.problem import PlanningProblem, reference_robot
+from ff_teleop import Resolver, Status, docking_frame, tracking_gain
 
 
 class StopReason(enum.Enum):
@@ -116,7 +116,11 @@ class Reference:
         the body rate constant, so one RKMK step per tracking step is exact."""
         steps = math.ceil(problem.duration / problem.dt - 1e-9)
         target = TumblingTarget.uniform_spin(
-            problem.satellite, problem.target_pose(), problem.spin_rate, problem.spin_axis, max_step=problem.dt
+            problem.satellite,
+            problem.target_pose(),
+            problem.spin_rate,
+            problem.spin_axis,
+            max_step=problem.dt,
         )
         docking_point = problem.docking_point_in_target()
         orientation = np.array(problem.relative_orientation)
@@ -240,7 +244,9 @@ class TrackingCost:
             commanded = resolution.joint_rates
             ahead = self._joint_margin(q + dt * commanded)
             if ahead < 0.0:
-                return self._result(t + dt * _zero_fraction(margins[0], ahead), StopReason.JOINT_LIMIT, initial, k + 1)
+                return self._result(
+                    t + dt * _zero_fraction(margins[0], ahead), StopReason.JOINT_LIMIT, initial, k + 1
+                )
             rates = plant_joint_rates(q, commanded, robot.lower, robot.upper, robot.velocity_limits, dt)
             q, base_pose = integrate(robot, q, base_pose, rates, dt, method=problem.integration_method)
             previous = margins

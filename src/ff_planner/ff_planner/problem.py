@@ -23,9 +23,10 @@ import threading
 
 import numpy as np
 import pinocchio as pin
-from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_kinematics.conventions import QUATERNION_TOLERANCE, pose_to_se3, se3_to_pose
 from ff_kinematics.lie import TABLEAUS
+
+from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_teleop import INVERSES, ResolverConfig
 
 FIGURE_4_SETS = (
@@ -173,7 +174,9 @@ class PlanningProblem:
                 f"max_joint_rate {self.max_joint_rate:g} rad/s exceeds the robot's velocity limit "
                 f"{float(robot.velocity_limits.min()):g} rad/s"
             )
-        setattr_(self, "min_distance", _number("min_distance", self.min_distance, minimum=0.0, exclusive=False))
+        setattr_(
+            self, "min_distance", _number("min_distance", self.min_distance, minimum=0.0, exclusive=False)
+        )
         setattr_(
             self,
             "min_manipulability",
@@ -202,7 +205,9 @@ class PlanningProblem:
                 "discrete loop (13)"
             )
         if self.integration_method not in TABLEAUS:
-            raise ValueError(f"integration_method must be one of {sorted(TABLEAUS)}, got {self.integration_method!r}")
+            raise ValueError(
+                f"integration_method must be one of {sorted(TABLEAUS)}, got {self.integration_method!r}"
+            )
         if self.inverse not in INVERSES:
             raise ValueError(f"inverse must be one of {INVERSES}, got {self.inverse!r}")
         for name in ("manipulability_gain", "joint_limit_gain", "distance_gain"):

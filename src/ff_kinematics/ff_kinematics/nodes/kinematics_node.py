@@ -13,6 +13,9 @@ invalid base pose also forgets the recent ones, since the base pose is then unkn
 import collections
 
 import numpy as np
+from ff_msgs.msg import Jacobian
+from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, pose_to_array
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -21,9 +24,6 @@ from std_msgs.msg import Float64
 import ff_kinematics
 from ff_kinematics.conventions import as_pose
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
-from ff_msgs.msg import Jacobian
-from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, pose_to_array
-from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 
 PARAMS = (
     *ROBOT_PARAMS,
@@ -50,7 +50,9 @@ class KinematicsNode(Node):
         self.point = np.asarray(self.params["point"], dtype=float)
         if self.point.shape != (3,):
             raise ValueError(f"parameter point must have 3 values, got {self.params['point']}")
-        self.base_poses: collections.deque[tuple[int, np.ndarray]] = collections.deque(maxlen=BASE_POSE_HISTORY)
+        self.base_poses: collections.deque[tuple[int, np.ndarray]] = collections.deque(
+            maxlen=BASE_POSE_HISTORY
+        )
         self.reject = ReasonLog(self.get_logger().warning, params["log_throttle_period"])
         self.jacobian_pub = self.create_publisher(Jacobian, "~/generalized_jacobian", 10)
         self.manipulability_pub = self.create_publisher(Float64, "~/manipulability", 10)
@@ -63,8 +65,12 @@ class KinematicsNode(Node):
     def on_base_pose(self, message: PoseStamped) -> None:
         try:
             if message.header.frame_id != self.params["world_frame"]:
-                raise ValueError(f"frame {message.header.frame_id!r}, expected {self.params['world_frame']!r}")
-            self.base_poses.append((stamp_ns(message.header.stamp), as_pose("base_pose", pose_to_array(message))))
+                raise ValueError(
+                    f"frame {message.header.frame_id!r}, expected {self.params['world_frame']!r}"
+                )
+            self.base_poses.append(
+                (stamp_ns(message.header.stamp), as_pose("base_pose", pose_to_array(message)))
+            )
         except ValueError as error:
             self.base_poses.clear()
             self.reject(f"base_pose rejected: {error}")
@@ -96,7 +102,9 @@ class KinematicsNode(Node):
         manipulability = ff_kinematics.manipulability(jacobian)
         message.header.frame_id = self.params["world_frame"]
         self.jacobian_pub.publish(
-            jacobian_to_msg(jacobian, self.robot.joint_names, manipulability, singular_values, "ee", message.header)
+            jacobian_to_msg(
+                jacobian, self.robot.joint_names, manipulability, singular_values, "ee", message.header
+            )
         )
         self.manipulability_pub.publish(Float64(data=manipulability))
 

@@ -6,19 +6,24 @@ joints so that the arm sweeps a varied path; it stops (zero command) and exits a
 """
 
 import numpy as np
+from ff_msgs_py.convert import float64_multi_array
+from ff_msgs_py.node_tools import Param, declare_parameters, run_node
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
 from ff_kinematics.simulation import sinusoidal_joint_rates
-from ff_msgs_py.convert import float64_multi_array
-from ff_msgs_py.node_tools import Param, declare_parameters, run_node
 
 PARAMS = (
     *ROBOT_PARAMS,
     Param("rate", 100.0, "command rate (Hz)", minimum=1.0),
     Param("amplitude", 0.07, "peak joint rate of every arm joint (rad/s)", minimum=0.0),
-    Param("shortest_period", 12.0, "period of joint 1 (s); joint i has period shortest_period * (1 + 0.37 i)", minimum=0.1),
+    Param(
+        "shortest_period",
+        12.0,
+        "period of joint 1 (s); joint i has period shortest_period * (1 + 0.37 i)",
+        minimum=0.1,
+    ),
     Param("duration", 20.0, "seconds of motion before stopping and exiting", minimum=0.0),
 )
 
@@ -45,7 +50,9 @@ class ScriptedJointMotion(Node):
             self.publisher.publish(float64_multi_array(np.zeros_like(self.amplitudes)))
             self.get_logger().info(f"scripted motion finished after {t:.1f} s")
             raise SystemExit(0)
-        self.publisher.publish(float64_multi_array(sinusoidal_joint_rates(t, self.amplitudes, self.periods, self.phases)))
+        self.publisher.publish(
+            float64_multi_array(sinusoidal_joint_rates(t, self.amplitudes, self.periods, self.phases))
+        )
 
 
 def main(args=None) -> None:

@@ -8,6 +8,9 @@ simulation (ff_kinematics.simulation) by that step and publishes ``joint_states`
 """
 
 import numpy as np
+from ff_msgs.srv import ResetSimulation
+from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -16,21 +19,32 @@ from std_msgs.msg import Float64MultiArray
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
 from ff_kinematics.simulation import Simulation
 from ff_kinematics.target import TargetSatellite, TumblingTarget
-from ff_msgs.srv import ResetSimulation
-from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
-from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 
 DEG = np.pi / 180.0
 PARAMS = (
     *ROBOT_PARAMS,
     Param("publish_rate", 100.0, "simulation step and publication rate (Hz)", minimum=1.0, maximum=5000.0),
-    Param("initial_joint_positions", [0.3, -0.6, 0.2, 1.4, -0.3, 0.8, 0.1], "rad, robot.joint_names order (arm only: wheels start at 0)"),
-    Param("initial_base_pose", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "[x y z qx qy qz qw] of base_link in world"),
+    Param(
+        "initial_joint_positions",
+        [0.3, -0.6, 0.2, 1.4, -0.3, 0.8, 0.1],
+        "rad, robot.joint_names order (arm only: wheels start at 0)",
+    ),
+    Param(
+        "initial_base_pose", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "[x y z qx qy qz qw] of base_link in world"
+    ),
     Param("momentum", [0.0] * 6, "total momentum [linear (N s); angular about the CoM (N m s)], world axes"),
     Param("command_timeout", 0.5, "s without a command after which the joints are stopped", minimum=0.0),
     Param("target_urdf", "", "URDF of the target satellite; empty = the reference target"),
-    Param("target_initial_pose", [3.5, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0], "[x y z qx qy qz qw] of the target in world"),
-    Param("target_angular_velocity", [0.0, 0.0, 4.0 * DEG], "initial target angular velocity, world axes (rad/s)"),
+    Param(
+        "target_initial_pose",
+        [3.5, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0],
+        "[x y z qx qy qz qw] of the target in world",
+    ),
+    Param(
+        "target_angular_velocity",
+        [0.0, 0.0, 4.0 * DEG],
+        "initial target angular velocity, world axes (rad/s)",
+    ),
     Param("target_linear_velocity", [0.0, 0.0, 0.0], "target centre-of-mass velocity, world axes (m/s)"),
     Param("world_frame", "world", "frame of the published poses"),
     REJECTION_LOG_PARAM,
@@ -45,7 +59,9 @@ class SimNode(Node):
         self.params = params = declare_parameters(self, PARAMS)
         self.robot = robot = load_robot(params)
         satellite = (
-            TargetSatellite.from_urdf(params["target_urdf"]) if params["target_urdf"] else TargetSatellite.reference()
+            TargetSatellite.from_urdf(params["target_urdf"])
+            if params["target_urdf"]
+            else TargetSatellite.reference()
         )
         target = TumblingTarget(
             satellite,
@@ -72,7 +88,9 @@ class SimNode(Node):
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
         self.create_timer(self.dt, self.on_tick)
         self.publish_state()
-        self.get_logger().info(f"simulating {robot.n} joints {robot.joint_names} at {params['publish_rate']} Hz")
+        self.get_logger().info(
+            f"simulating {robot.n} joints {robot.joint_names} at {params['publish_rate']} Hz"
+        )
 
     def full_joint_vector(self, positions) -> np.ndarray:
         """Joint positions for every joint: arm-only vectors leave the wheels at zero."""
@@ -81,7 +99,9 @@ class SimNode(Node):
         if positions.shape == (n_arm,) and n_arm != self.robot.n:
             positions = np.concatenate([positions, np.zeros(self.robot.n - n_arm)])
         if positions.shape != (self.robot.n,):
-            raise ValueError(f"expected {self.robot.n} (or {n_arm} arm) joint positions, got {positions.size}")
+            raise ValueError(
+                f"expected {self.robot.n} (or {n_arm} arm) joint positions, got {positions.size}"
+            )
         return positions
 
     def on_command(self, message: Float64MultiArray) -> None:
@@ -109,7 +129,11 @@ class SimNode(Node):
 
     def requested_joint_positions(self, request: ResetSimulation.Request) -> np.ndarray:
         if not len(request.joint_names):
-            return self.full_joint_vector(request.joint_positions) if len(request.joint_positions) else self.sim.state.q
+            return (
+                self.full_joint_vector(request.joint_positions)
+                if len(request.joint_positions)
+                else self.sim.state.q
+            )
         if len(request.joint_names) != len(request.joint_positions):
             raise ValueError("joint_names and joint_positions differ in length")
         unknown = sorted(set(request.joint_names) - set(self.robot.joint_names))
@@ -156,7 +180,9 @@ class SimNode(Node):
         self.base_twist_pub.publish(twist_message(state.base_twist))
         self.target_pose_pub.publish(pose_message(target.pose()))
         self.target_twist_pub.publish(twist_message(target.twist()))
-        joint_state = JointState(name=list(self.robot.joint_names), position=state.q.tolist(), velocity=state.joint_rates.tolist())
+        joint_state = JointState(
+            name=list(self.robot.joint_names), position=state.q.tolist(), velocity=state.joint_rates.tolist()
+        )
         joint_state.header.stamp = stamp
         self.joint_state_pub.publish(joint_state)
 

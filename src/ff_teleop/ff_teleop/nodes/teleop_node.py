@@ -19,6 +19,11 @@ is relative to the target's docking frame and (13) keeps the end-effector on tha
 import math
 
 import numpy as np
+from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_msgs.msg import TeleopStatus
+from ff_msgs.srv import SetTeleopMode
+from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.node import Node
 from rclpy.time import Time
@@ -27,11 +32,6 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 
 from ff_kinematics import TargetSatellite
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
-from ff_msgs.msg import TeleopStatus
-from ff_msgs.srv import SetTeleopMode
-from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
-from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from ff_teleop import (
     RelativeReference,
     Resolution,
@@ -51,13 +51,30 @@ RESOLVER_PARAMS = (
     Param("manipulability_gain", 0.5, "k of the manipulability objective (5) in eq. (4)", minimum=0.0),
     Param("joint_limit_gain", 5.0, "k of the joint-limit objective (6)", minimum=0.0),
     Param("distance_gain", 2.0, "k of the chaser-target distance objective", minimum=0.0),
-    Param("null_space_share", 0.5, "largest fraction of a joint's rate limit the null-space term may use", minimum=0.0),
+    Param(
+        "null_space_share",
+        0.5,
+        "largest fraction of a joint's rate limit the null-space term may use",
+        minimum=0.0,
+    ),
     Param("max_joint_rate", 5.0 * DEG, "joint rate limit (rad/s), the paper's 5 deg/s", minimum=0.0),
-    Param("joint_margin", 5.0 * DEG, "band inside each position limit where a joint may only move out (rad)", minimum=0.0),
+    Param(
+        "joint_margin",
+        5.0 * DEG,
+        "band inside each position limit where a joint may only move out (rad)",
+        minimum=0.0,
+    ),
     Param("damping_threshold", 0.02, "manipulability below which damped least squares damps", minimum=0.0),
     Param("max_damping", 0.05, "damping at zero manipulability", minimum=0.0),
-    Param("singularity_barrier", 1e-3, "manipulability below which it may not decrease (0: off)", minimum=0.0),
-    Param("min_target_distance", 0.5, "chaser-target distance (m) below which it may not decrease (0: off)", minimum=0.0),
+    Param(
+        "singularity_barrier", 1e-3, "manipulability below which it may not decrease (0: off)", minimum=0.0
+    ),
+    Param(
+        "min_target_distance",
+        0.5,
+        "chaser-target distance (m) below which it may not decrease (0: off)",
+        minimum=0.0,
+    ),
     Param("barrier_rate", 10.0, "1/s: how fast a barrier quantity may approach its bound", minimum=0.0),
 )
 PARAMS = (
@@ -65,11 +82,17 @@ PARAMS = (
     *RESOLVER_PARAMS,
     Param("publish_rate", 100.0, "joint command rate (Hz)", minimum=1.0, maximum=2000.0),
     Param("incoming_command_timeout", 0.1, "s after which an operator command is stale", minimum=0.0),
-    Param("state_timeout", 0.1, "s after which joint states or base pose are stale (arm halted)", minimum=0.0),
-    Param("stop_time", 0.2, "s over which the joint rates ramp to zero after a command goes stale", minimum=0.0),
+    Param(
+        "state_timeout", 0.1, "s after which joint states or base pose are stale (arm halted)", minimum=0.0
+    ),
+    Param(
+        "stop_time", 0.2, "s over which the joint rates ramp to zero after a command goes stale", minimum=0.0
+    ),
     Param("unstamped_frame", "world", "frame of ~/twist_cmds_unstamped: world | ee"),
     Param("initial_mode", "jog", "jog | track"),
-    Param("tracking_gain", [2.0, 2.0, 2.0, 2.0, 2.0, 2.0], "diagonal K of eq. (13), 1/s (linear x3, angular x3)"),
+    Param(
+        "tracking_gain", [2.0, 2.0, 2.0, 2.0, 2.0, 2.0], "diagonal K of eq. (13), 1/s (linear x3, angular x3)"
+    ),
     Param("target_urdf", "", "URDF of the target (geometry, docking frame); empty = the reference target"),
     Param("world_frame", "world", "frame of poses and world-frame twists"),
     REJECTION_LOG_PARAM,
@@ -180,7 +203,9 @@ class TeleopNode(Node):
     def on_set_mode(self, request: SetTeleopMode.Request, response: SetTeleopMode.Response):
         if request.mode not in MODES.values():
             response.success, response.message = False, f"unknown mode {request.mode}; 0 = jog, 1 = track"
-        elif request.mode == TeleopStatus.MODE_TRACK and (self.target_pose is None or self.target_twist is None):
+        elif request.mode == TeleopStatus.MODE_TRACK and (
+            self.target_pose is None or self.target_twist is None
+        ):
             response.success, response.message = False, "no target_pose / target_twist received: cannot track"
         else:
             self.mode = request.mode
@@ -212,7 +237,11 @@ class TeleopNode(Node):
         base_age = self.age(now, self.base_time) if self.base_pose is not None else math.inf
         if max(state_age, base_age) > self.params["state_timeout"]:
             what = "joint_states" if state_age >= base_age else "base_pose"
-            detail = f"{what} missing" if math.isinf(max(state_age, base_age)) else f"{what} stale ({max(state_age, base_age):.3f} s)"
+            detail = (
+                f"{what} missing"
+                if math.isinf(max(state_age, base_age))
+                else f"{what} stale ({max(state_age, base_age):.3f} s)"
+            )
             return self.halted(resolver.at_rest(Status.COMMAND_STALE, detail))
         if self.command_problem:
             return self.halted(resolver.invalid(self.command_problem))
@@ -228,14 +257,18 @@ class TeleopNode(Node):
         return resolver.resolve(self.q, self.base_pose, twist, self.target_pose)
 
     def track(self, operator_twist: np.ndarray) -> Resolution:
-        frame_pose, frame_twist = docking_frame(self.target_pose, self.target_twist, self.docking[:3], self.docking[3:])
+        frame_pose, frame_twist = docking_frame(
+            self.target_pose, self.target_twist, self.docking[:3], self.docking[3:]
+        )
         if not self.reference_valid:
             self.reference.resync(self.robot.ee_pose(self.q, self.base_pose), frame_pose)
             self.reference_valid = True
         # The operator's twist is relative to the docking frame: rotate it into that frame's axes.
         in_frame_axes = twist_in_frame_axes(operator_twist, frame_pose[3:])
         desired_pose, desired_twist = self.reference.step(frame_pose, frame_twist, in_frame_axes, self.dt)
-        return self.resolver.track(self.q, self.base_pose, desired_pose, desired_twist, self.gain, self.target_pose)
+        return self.resolver.track(
+            self.q, self.base_pose, desired_pose, desired_twist, self.gain, self.target_pose
+        )
 
     def coasting(self, now: Time, command_age: float) -> Resolution:
         """Stale command: the last rates ramp linearly to zero over stop_time."""

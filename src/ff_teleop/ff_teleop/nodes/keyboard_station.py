@@ -1,0 +1,98 @@
+"""keyboard_station: drive ff_teleop from a terminal (keys in ff_teleop.keyboard; ``h`` shows them).
+
+Publishes geometry_msgs/TwistStamped on ``/ff_teleop/twist_cmds`` at ``rate`` Hz: the twist of the
+motion key last pressed while its auto-repeat keeps arriving (``key_timeout``), zero otherwise. Mode
+and pause keys call ff_teleop's ``~/set_mode`` and ``~/pause``. Needs a terminal on stdin.
+"""
+
+import select
+import sys
+import termios
+import tty
+
+import numpy as np
+from ff_msgs.srv import SetTeleopMode
+from ff_msgs_py.convert import array_to_twist
+from ff_msgs_py.node_tools import Param, declare_parameters, run_node
+from ff_teleop.keyboard import ACTIONS, HELP, twist_for_key
+from geometry_msgs.msg import TwistStamped
+from rclpy.node import Node
+from std_srvs.srv import SetBool
+
+PARAMS = (
+    Param("rate", 20.0, "command rate (Hz)", minimum=1.0),
+    Param("linear_speed", 0.02, "m/s per linear key", minimum=0.0),
+    Param("angular_speed", 0.02, "rad/s per angular key", minimum=0.0),
+    Param(
+        "key_timeout", 0.6, "s a key press keeps commanding (terminal auto-repeat refreshes it)", minimum=0.0
+    ),
+    Param("frame", "world", "initial command frame: world | ee"),
+    Param("teleop_node", "/ff_teleop", "name of the ff_teleop node to command"),
+)
+
+
+class KeyboardStation(Node):
+    default_name = "keyboard_station"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.default_name, **kwargs)
+        self.params = params = declare_parameters(self, PARAMS)
+        if params["frame"] not in ("world", "ee"):
+            raise ValueError(f"frame must be world or ee, got {params['frame']!r}")
+        if not sys.stdin.isatty():
+            raise ValueError("keyboard_station needs a terminal on stdin")
+        teleop = params["teleop_node"].rstrip("/")
+        self.publisher = self.create_publisher(TwistStamped, f"{teleop}/twist_cmds", 10)
+        self.mode_client = self.create_client(SetTeleopMode, f"{teleop}/set_mode")
+        self.pause_client = self.create_client(SetBool, f"{teleop}/pause")
+        self.frame = params["frame"]
+        self.mode = SetTeleopMode.Request.MODE_JOG
+        self.paused = False
+        self.twist = np.zeros(6)
+        self.pressed_at = -np.inf
+        self.terminal_settings = termios.tcgetattr(sys.stdin)
+        tty.setcbreak(sys.stdin.fileno())
+        self.create_timer(1.0 / params["rate"], self.on_tick)
+        print(HELP, flush=True)
+
+    def destroy_node(self):
+        termios.tcsetattr(sys.stdin, termios.TCSADRAIN, self.terminal_settings)
+        return super().destroy_node()
+
+    def on_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        while select.select([sys.stdin], [], [], 0.0)[0]:
+            self.on_key(sys.stdin.read(1), now)
+        twist = self.twist if now - self.pressed_at <= self.params["key_timeout"] else np.zeros(6)
+        message = TwistStamped(twist=array_to_twist(twist))
+        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.frame_id = self.frame
+        self.publisher.publish(message)
+
+    def on_key(self, key: str, now: float) -> None:
+        twist = twist_for_key(key, self.params["linear_speed"], self.params["angular_speed"])
+        if twist is not None:
+            self.twist, self.pressed_at = twist, now
+            return
+        action = ACTIONS.get(key)
+        if action == "stop":
+            self.twist = np.zeros(6)
+        elif action == "toggle_frame":
+            self.frame = "ee" if self.frame == "world" else "world"
+            print(f"commanding in {self.frame}", flush=True)
+        elif action == "toggle_mode":
+            self.mode = 1 - self.mode
+            self.mode_client.call_async(SetTeleopMode.Request(mode=self.mode))
+            print("mode " + ("track" if self.mode == SetTeleopMode.Request.MODE_TRACK else "jog"), flush=True)
+        elif action == "toggle_pause":
+            self.paused = not self.paused
+            self.pause_client.call_async(SetBool.Request(data=self.paused))
+            print("paused" if self.paused else "resumed", flush=True)
+        elif action == "help":
+            print(HELP, flush=True)
+        elif action == "quit":
+            raise SystemExit(0)
+
+
+def main(args=None) -> None:
+    run_node(KeyboardStation, args)

@@ -1,0 +1,132 @@
+"""operator_station: a scripted operator station publishing Twist commands to ff_teleop.
+
+Sees what an operator sees — ``joint_states`` and ``base_pose`` (hence the end-effector, through the
+kinematic model) and ``target_pose`` / ``target_twist`` (hence the docking point) — and publishes
+geometry_msgs/TwistStamped (frame ``world``) on ``/ff_teleop/twist_cmds`` at ``rate`` Hz, as modelled by
+ff_teleop.operator_model (reaction delay, gain, saturation, tremor noise). With ``set_teleop_mode``
+it first switches ff_teleop to the mode its behaviour needs (approach → track, follow → jog). It
+stops publishing and exits after ``duration`` s (0: never), which lets a launch end the run.
+"""
+
+import dataclasses
+
+from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_msgs.srv import SetTeleopMode
+from ff_msgs_py.convert import array_to_twist, joint_positions_to_array, pose_to_array, twist_to_array
+from ff_msgs_py.node_tools import Param, declare_parameters, run_node
+from ff_teleop.operator_model import OperatorConfig, OperatorModel
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ff_kinematics import TargetSatellite
+from ff_teleop import docking_frame
+
+PARAMS = (
+    *ROBOT_PARAMS,
+    Param(
+        "behaviour",
+        "approach",
+        "approach (relative to the docking frame, tracking mode) | follow (world, jog mode)",
+    ),
+    Param("rate", 50.0, "command rate (Hz)", minimum=1.0),
+    Param("reaction_delay", 0.3, "s between what the operator sees and what he commands", minimum=0.0),
+    Param("gain", 0.4, "1/s, commanded speed per unit of perceived error", minimum=0.0),
+    Param("max_speed", 0.05, "m/s, largest commanded linear speed", minimum=0.0),
+    Param("max_angular_speed", 0.05, "rad/s, largest commanded angular speed", minimum=0.0),
+    Param("linear_noise", 0.002, "m/s, standard deviation of the tremor per axis", minimum=0.0),
+    Param("angular_noise", 0.002, "rad/s, standard deviation of the tremor per axis", minimum=0.0),
+    Param("seed", 0, "seed of the tremor noise"),
+    Param("duration", 0.0, "s of commanding before the station exits (0: run until stopped)", minimum=0.0),
+    Param("set_teleop_mode", True, "switch ff_teleop to the mode the behaviour needs before commanding"),
+    Param("teleop_node", "/ff_teleop", "name of the ff_teleop node to command"),
+    Param("target_urdf", "", "URDF of the target (docking frame); empty = the reference target"),
+)
+
+
+class OperatorStation(Node):
+    default_name = "operator_station"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.default_name, **kwargs)
+        self.params = params = declare_parameters(self, PARAMS)
+        self.robot = load_robot(params)
+        target = (
+            TargetSatellite.from_urdf(params["target_urdf"])
+            if params["target_urdf"]
+            else TargetSatellite.reference()
+        )
+        self.docking = target.docking_offset
+        self.model = OperatorModel(
+            OperatorConfig(**{f.name: params[f.name] for f in dataclasses.fields(OperatorConfig)})
+        )
+        self.q = self.base_pose = self.target_pose = self.target_twist = None
+        teleop = params["teleop_node"].rstrip("/")
+        self.publisher = self.create_publisher(TwistStamped, f"{teleop}/twist_cmds", 10)
+        self.create_subscription(JointState, "joint_states", self.on_joint_state, 10)
+        self.create_subscription(
+            PoseStamped, "base_pose", lambda m: setattr(self, "base_pose", pose_to_array(m)), 10
+        )
+        self.create_subscription(
+            PoseStamped, "target_pose", lambda m: setattr(self, "target_pose", pose_to_array(m)), 10
+        )
+        self.create_subscription(
+            TwistStamped, "target_twist", lambda m: setattr(self, "target_twist", twist_to_array(m)), 10
+        )
+        self.mode_client = self.create_client(SetTeleopMode, f"{teleop}/set_mode")
+        self.mode_request = None
+        self.mode_set = not params["set_teleop_mode"]
+        self.start = None
+        self.create_timer(1.0 / params["rate"], self.on_tick)
+        self.get_logger().info(f"operator station: {params['behaviour']} at {params['rate']} Hz")
+
+    def on_joint_state(self, message: JointState) -> None:
+        self.q = joint_positions_to_array(message, self.robot.joint_names)
+
+    def on_tick(self) -> None:
+        if any(value is None for value in (self.q, self.base_pose, self.target_pose, self.target_twist)):
+            return
+        if not self.mode_set:
+            self.request_mode()
+            return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self.start = now if self.start is None else self.start
+        if self.params["duration"] and now - self.start >= self.params["duration"]:
+            self.get_logger().info(f"operator station finished after {now - self.start:.1f} s")
+            raise SystemExit(0)
+        docking_pose, docking_twist = docking_frame(
+            self.target_pose, self.target_twist, self.docking[:3], self.docking[3:]
+        )
+        twist = self.model.command(
+            now, self.robot.ee_pose(self.q, self.base_pose), docking_pose, docking_twist
+        )
+        if twist is None:
+            return
+        message = TwistStamped(twist=array_to_twist(twist))
+        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.frame_id = "world"
+        self.publisher.publish(message)
+
+    def request_mode(self) -> None:
+        """Ask ff_teleop for the behaviour's mode once its service is up; go on when it accepted."""
+        if self.mode_request is None:
+            if not self.mode_client.service_is_ready():
+                return
+            mode = (
+                SetTeleopMode.Request.MODE_TRACK
+                if self.params["behaviour"] == "approach"
+                else SetTeleopMode.Request.MODE_JOG
+            )
+            self.mode_request = self.mode_client.call_async(SetTeleopMode.Request(mode=mode))
+        elif self.mode_request.done():
+            response = self.mode_request.result()
+            self.mode_request = None
+            if response.success:
+                self.mode_set = True
+                self.get_logger().info(f"ff_teleop: {response.message}")
+            else:
+                self.get_logger().warning(f"ff_teleop refused the mode ({response.message}); asking again")
+
+
+def main(args=None) -> None:
+    run_node(OperatorStation, args)

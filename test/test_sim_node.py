@@ -105,10 +105,10 @@ def test_commanded_motion_keeps_momentum_zero_and_com_fixed(sim):
         com0 = com if com0 is None else com0
         np.testing.assert_allclose(com, com0, atol=1e-7)
         count += 1
-    # Joint positions advance by command * dt per step.
+    # Joint positions advance by command * dt per step, dt the difference of the stamps.
     positions = np.array([j.position for j, _, _ in moving])
-    steps = np.diff(positions, axis=0)
-    np.testing.assert_allclose(steps, np.tile(command / RATE, (len(steps), 1)), atol=1e-12)
+    nanoseconds = np.array([j.header.stamp.sec * 10**9 + j.header.stamp.nanosec for j, _, _ in moving])
+    np.testing.assert_allclose(np.diff(positions, axis=0), np.outer(np.diff(nanoseconds) * 1e-9, command), atol=1e-12)
     assert count == len(moving)
 
 
@@ -119,8 +119,8 @@ def test_target_spins_at_its_rate_about_its_axis(sim):
     spin_until(node, lambda: len(samples["target_pose"]) >= 101, what="101 target poses")
     first, last = samples["target_pose"][0], samples["target_pose"][100]
     angle = quaternion_angle(pose_to_array(first)[3:], pose_to_array(last)[3:])
-    # 100 steps of 1/RATE s of simulated time, at the commanded spin.
-    assert angle == pytest.approx(TARGET_SPIN * 100 / RATE, rel=1e-6)
+    elapsed = (last.header.stamp.sec - first.header.stamp.sec) + (last.header.stamp.nanosec - first.header.stamp.nanosec) * 1e-9
+    assert angle == pytest.approx(TARGET_SPIN * elapsed, rel=1e-6)
     omega = twist_to_array(samples["target_twist"][-1])[3:]
     assert np.linalg.norm(omega) == pytest.approx(TARGET_SPIN, rel=1e-9)
 
@@ -132,11 +132,14 @@ def test_stale_command_stops_the_joints(sim):
         node, lambda: samples["joint_states"] and np.any(samples["joint_states"][-1].velocity), what="motion"
     )
     samples["joint_states"].clear()
-    # No further command: within command_timeout (0.3 s = 30 steps) of simulated time the joints stop.
+    # No further command: within command_timeout (0.3 s) of simulated time the joints stop.
     spin_until(node, lambda: len(samples["joint_states"]) >= 60, what="60 joint states")
-    velocities = np.array([j.velocity for j in samples["joint_states"]])
-    assert np.all(velocities[-20:] == 0.0)
-    assert np.count_nonzero(np.any(velocities != 0.0, axis=1)) <= 31
+    moving = [j for j in samples["joint_states"] if np.any(j.velocity)]
+    assert np.all(np.array([j.velocity for j in samples["joint_states"][-20:]]) == 0.0)
+    if moving:
+        last_moving = moving[-1].header.stamp.sec + moving[-1].header.stamp.nanosec * 1e-9
+        first = samples["joint_states"][0].header.stamp
+        assert last_moving - (first.sec + first.nanosec * 1e-9) <= 0.3 + 0.05
 
 
 @pytest.mark.parametrize(

@@ -2,8 +2,11 @@
 
 Subscribes ``joint_velocity_commands`` (std_msgs/Float64MultiArray, rad/s in robot.joint_names order,
 the ros2_control velocity-controller convention). Every 1/publish_rate seconds it advances the
-simulation (ff_kinematics.simulation) by that step and publishes ``joint_states``, ``base_pose``,
-``base_twist``, ``target_pose`` and ``target_twist`` (poses in ``world``, twists in world axes).
+simulation (ff_kinematics.simulation) by the time elapsed on the node's clock since the last step
+(at most ``max_step``, so a stalled process does not jump) and publishes ``joint_states``,
+``base_pose``, ``base_twist``, ``target_pose`` and ``target_twist`` (poses in ``world``, twists in
+world axes), all stamped with that instant: the plant runs in real time (or in sim time with
+``use_sim_time``), and differences of its stamps are the simulated time steps.
 ``~/reset`` (ff_msgs/srv/ResetSimulation) sets the chaser, arm and target state.
 """
 
@@ -24,6 +27,7 @@ DEG = np.pi / 180.0
 PARAMS = (
     *ROBOT_PARAMS,
     Param("publish_rate", 100.0, "simulation step and publication rate (Hz)", minimum=1.0, maximum=5000.0),
+    Param("max_step", 0.05, "s, the longest step taken at once when the process was late", minimum=0.0),
     Param(
         "initial_joint_positions",
         [0.3, -0.6, 0.2, 1.4, -0.3, 0.8, 0.1],
@@ -77,7 +81,6 @@ class SimNode(Node):
             momentum=np.asarray(params["momentum"], dtype=float),
             command_timeout=params["command_timeout"],
         )
-        self.dt = 1.0 / params["publish_rate"]
         self.reject = ReasonLog(self.get_logger().warning, params["log_throttle_period"])
         self.joint_state_pub = self.create_publisher(JointState, "joint_states", 10)
         self.base_pose_pub = self.create_publisher(PoseStamped, "base_pose", 10)
@@ -86,8 +89,9 @@ class SimNode(Node):
         self.target_twist_pub = self.create_publisher(TwistStamped, "target_twist", 10)
         self.create_subscription(Float64MultiArray, "joint_velocity_commands", self.on_command, 10)
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
-        self.create_timer(self.dt, self.on_tick)
-        self.publish_state()
+        self.create_timer(1.0 / params["publish_rate"], self.on_tick)
+        self.last_step = self.get_clock().now()
+        self.publish_state(self.last_step)
         self.get_logger().info(
             f"simulating {robot.n} joints {robot.joint_names} at {params['publish_rate']} Hz"
         )
@@ -118,7 +122,7 @@ class SimNode(Node):
             response.success, response.message = False, str(error)
             self.get_logger().warning(f"reset refused: {error}")
             return response
-        self.publish_state()
+        self.publish_state(self.get_clock().now())
         response.success, response.message = True, "state set"
         return response
 
@@ -156,11 +160,16 @@ class SimNode(Node):
         )
 
     def on_tick(self) -> None:
-        self.sim.step(self.dt)
-        self.publish_state()
+        now = self.get_clock().now()
+        elapsed = (now - self.last_step).nanoseconds * 1e-9
+        if elapsed <= 0.0:
+            return
+        self.sim.step(min(elapsed, self.params["max_step"]))
+        self.last_step = now
+        self.publish_state(now)
 
-    def publish_state(self) -> None:
-        stamp = self.get_clock().now().to_msg()
+    def publish_state(self, now) -> None:
+        stamp = now.to_msg()
         frame = self.params["world_frame"]
         state, target = self.sim.state, self.sim.target
 

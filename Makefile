@@ -33,7 +33,7 @@ test: build
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m pytest -q test
 
 demo: build
-	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m ff_kinematics.demo --bag-root bags
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m ff_teleop.demo --bag-root bags
 
 bench: build
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python bench/run_all.py

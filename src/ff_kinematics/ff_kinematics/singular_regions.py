@@ -387,7 +387,9 @@ class _ColumnModel:
         self.n_arm = len(ids)
         self.configuration = robot.full_configuration(np.zeros(robot.n), IDENTITY_POSE)
         self.arm_q_index = [model.idx_qs[j] for j in ids]
-        self.arm_v_index = np.array([model.idx_vs[j] for j in ids])
+        velocity_index = [model.idx_vs[j] for j in ids]
+        contiguous = velocity_index == list(range(velocity_index[0], velocity_index[0] + len(ids)))
+        self.arm_v_index = slice(velocity_index[0], velocity_index[-1] + 1) if contiguous else np.array(velocity_index)
         self.total_mass = float(robot.total_mass)
         self.arm_continuous = np.array([model.nqs[j] == 2 for j in ids])
         self.local_axes = np.array([self._revolute_axis(j) for j in ids])
@@ -430,19 +432,26 @@ class _ColumnModel:
         return self.data
 
     def fast_columns(self, arm_q: np.ndarray) -> np.ndarray:
-        """L (3, n_arm) in base_link axes from Pinocchio's Jacobians, 20 times faster than :meth:`columns`:
-        column j = m_TOT (z_j x (C_M - P_j) - dC_M/dq_j), which is eq. (10) because the fixed-base
-        centre-of-mass Jacobian column is dC_M/dq_j = (m_sub / m_TOT) z_j x (C_sub - P_j), m_sub and C_sub
-        those of the bodies beyond joint j. (z_j x -P_j is the linear part of the world-frame joint
-        Jacobian column.)"""
-        configuration = self._configure(arm_q)
-        com_jacobian = pin.jacobianCenterOfMass(self.model, self.data, configuration, False)[:, self.arm_v_index]
-        pin.computeJointJacobians(self.model, self.data, configuration)
-        jacobian = self.data.J[:, self.arm_v_index]
-        axes, com = jacobian[3:], self.data.com[0]
-        moment_arm = np.array((axes[1] * com[2] - axes[2] * com[1], axes[2] * com[0] - axes[0] * com[2],
-                               axes[0] * com[1] - axes[1] * com[0]))
-        return self.total_mass * (moment_arm + jacobian[:3] - com_jacobian)
+        """L (N, 3, n_arm) in base_link axes for a batch (N, n_arm), from Pinocchio's Jacobians, 20 times
+        faster than :meth:`columns`: column j = m_TOT (z_j x (C_M - P_j) - dC_M/dq_j), which is eq. (10)
+        because the fixed-base centre-of-mass Jacobian column is dC_M/dq_j = (m_sub / m_TOT) z_j x
+        (C_sub - P_j), m_sub and C_sub those of the bodies beyond joint j (and z_j x -P_j is the linear
+        part of the world-frame joint Jacobian column)."""
+        count = len(arm_q)
+        jacobians = np.empty((count, 6, self.n_arm))
+        com_jacobians = np.empty((count, 3, self.n_arm))
+        coms = np.empty((count, 3, 1))
+        model, data = self.model, self.data
+        for i, row in enumerate(arm_q):
+            configuration = self._configure(row)
+            com_jacobians[i] = pin.jacobianCenterOfMass(model, data, configuration, False)[:, self.arm_v_index]
+            pin.computeJointJacobians(model, data, configuration)
+            jacobians[i] = data.J[:, self.arm_v_index]
+            coms[i, :, 0] = data.com[0]
+        x, y, z = jacobians[:, 3], jacobians[:, 4], jacobians[:, 5]
+        cx, cy, cz = coms[:, 0], coms[:, 1], coms[:, 2]
+        moment_arm = np.stack((y * cz - z * cy, z * cx - x * cz, x * cy - y * cx), axis=1)
+        return self.total_mass * (moment_arm + jacobians[:, :3] - com_jacobians)
 
     def _kinematics(self, data, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For arm joints 0..count-1 (0-based), in base_link: axes z_k, points P_k, and the first moment
@@ -485,16 +494,14 @@ class _ColumnModel:
         count, k = nodes.shape
         pairs = np.full((count, k, 2), np.nan)
         terms = np.full((count, 3, 2), np.nan)
-        arm_q = np.zeros(self.n_arm)
-        samples = np.empty((3, 2))
-        for i in np.flatnonzero(~np.isnan(nodes).any(axis=1)):
-            arm_q[:k] = nodes[i]
-            for s, angle in enumerate(_DFT_ANGLES):
-                arm_q[k] = angle
-                columns = self.xz @ self.fast_columns(arm_q)
-                samples[s] = columns[:, k + 1]
-            pairs[i] = columns[:, 1 : k + 1].T  # independent of q_k
-            terms[i] = _DFT @ samples
+        valid = np.flatnonzero(~np.isnan(nodes).any(axis=1))
+        batch = np.zeros((len(valid), 3, self.n_arm))
+        batch[:, :, :k] = nodes[valid, None, :]
+        batch[:, :, k] = _DFT_ANGLES
+        columns = self.fast_columns(batch.reshape(-1, self.n_arm)).reshape(len(valid), 3, 3, self.n_arm)
+        projected = np.einsum("ij,msjn->msin", self.xz, columns[..., : k + 2])
+        pairs[valid] = projected[:, 0, :, 1 : k + 1].transpose(0, 2, 1)  # independent of q_k
+        terms[valid] = np.einsum("ts,msc->mtc", _DFT, projected[:, :, :, k + 1])
         return pairs, terms
 
     def _axis_point_in_joint_frame(self) -> np.ndarray:
@@ -574,32 +581,33 @@ class _Level:
 
 def _solve_level(model: _ColumnModel, nodes: np.ndarray, lower: float, upper: float) -> _Level:
     pairs, terms = model.chain_terms(nodes)
-    count, k = nodes.shape
     scale = model.column_scale
-    norms = np.linalg.norm(pairs, axis=2)
-    largest = np.argmax(np.nan_to_num(norms, nan=-1.0), axis=1)
-    rows = np.arange(count)
-    reference = pairs[rows, largest]
-    reference_norm = norms[rows, largest]
-    unit = reference / np.where(reference_norm > 0.0, reference_norm, 1.0)[:, None]
-    coefficients = (unit[:, None, 0] * terms[:, :, 1] - unit[:, None, 1] * terms[:, :, 0]) / scale
-    reference_measure = np.sqrt(np.einsum("ijk,ijk->i", pairs, pairs)) / scale
-    equation_measure = np.abs(coefficients).max(axis=1)
+    rows = np.arange(len(nodes))
+    norms = np.sqrt(np.einsum("ijk,ijk->ij", pairs, pairs))
+    largest = norms.argmax(axis=1)
+    reference, reference_norm = pairs[rows, largest], norms[rows, largest]
+    valid = ~np.isnan(reference_norm)
     has_reference = reference_norm > FREE_TOLERANCE * scale
-    equation_measure = np.where(has_reference, equation_measure, np.inf)
-    with np.errstate(invalid="ignore"):
-        free = (~has_reference | (equation_measure <= FREE_TOLERANCE)) & ~np.isnan(reference_norm)
-        kind = np.where(reference_measure <= equation_measure, _REFERENCE_VANISHES, _EQUATION_VANISHES)
-        measure = np.minimum(reference_measure, equation_measure)
+    unit = reference / np.where(has_reference, reference_norm, 1.0)[:, None]
+    coefficients = (unit[:, None, 0] * terms[:, :, 1] - unit[:, None, 1] * terms[:, :, 0]) / scale
+    reference_measure = np.sqrt(np.einsum("ij,ij->i", norms, norms)) / scale
+    equation_measure = np.where(has_reference, np.abs(coefficients).max(axis=1), np.inf)
+    free = valid & (~has_reference | (equation_measure <= FREE_TOLERANCE))
     a, b, c = coefficients.T
     radius = np.hypot(b, c)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        real = ~free & (np.abs(a) <= radius) & (radius > 0.0)
-        spread = np.arccos(np.clip(-a / np.where(radius > 0.0, radius, 1.0), -1.0, 1.0))
+    real = ~free & (np.abs(a) <= radius) & (radius > 0.0)
+    spread = np.arccos(np.clip(-a / np.where(radius > 0.0, radius, 1.0), -1.0, 1.0))
     centre = np.arctan2(c, b)
     roots = np.stack([_wrap(centre + spread), _wrap(centre - spread)], axis=1)
     inside = real[:, None] & (roots >= lower) & (roots <= upper)
-    return _Level(pairs, coefficients, np.where(inside, roots, np.nan), free, measure, kind)
+    return _Level(
+        pairs=pairs,
+        coefficients=coefficients,
+        roots=np.where(inside, roots, np.nan),
+        free=free,
+        measure=np.minimum(reference_measure, equation_measure),
+        kind=np.where(reference_measure <= equation_measure, _REFERENCE_VANISHES, _EQUATION_VANISHES),
+    )
 
 
 def _wrap(angles: np.ndarray) -> np.ndarray:
@@ -654,6 +662,7 @@ class _StratifiedChain:
         self.wire_spacing = wire
         self.depth = model.n_arm - 1  # q_1..q_{n-1}
         self.middle = (lower + upper) / 2
+        self.known: dict[tuple, list[np.ndarray]] = {}  # special points found, per (family level, level, labels)
 
     def solve(self) -> list[tuple[np.ndarray, int, int, int]]:
         """(joints (k, depth), swept joint, first free-tail joint (depth if none), dimension) per curve."""
@@ -820,9 +829,16 @@ class _StratifiedChain:
                         continue
                     specs = (*family.specs, ("free", float(sweep.t[i]), along), *labels)
                     self._new_piece(specs if along else _pinned(specs), level, extent + along, spawned, tails)
-            for i in self._candidates(family, sweep, node):
+            path = (node - (2**depth_index - 1)) << (self.depth - level)
+            known = self.known.setdefault((family.level, level, labels), [])
+            for i, distance in self._candidates(family, sweep, node):
+                # A zero of the measure lies about measure / slope from the sample: skip it if already found.
+                prefix = sweep.configurations[i, path, :level]
+                if any(np.linalg.norm(prefix - point) <= 1.5 * distance + 2.0 * self.max_step for point in known):
+                    continue
                 specs = self._refine(family, sweep, node, i, labels, level)
                 if specs is not None:
+                    known.append(self._prefix(specs))
                     self._new_piece(specs, level, extent, spawned, tails)
         return spawned, tails
 
@@ -840,14 +856,14 @@ class _StratifiedChain:
         else:
             spawned.append(_Family(specs))
 
-    def _candidates(self, family: _Family, sweep: _Sweep, node: int) -> np.ndarray:
+    def _candidates(self, family: _Family, sweep: _Sweep, node: int) -> list[tuple[int, float]]:
         """Samples where a node's measure has a local minimum low enough to hide a zero nearby: below twice
         its slope times the distance to the next wire (families with free coordinates) or to the
         neighbouring samples (curves)."""
         measure = np.where(sweep.free[:, node], np.nan, sweep.measure[:, node])
         finite = np.isfinite(measure)
         if finite.sum() < 2:
-            return np.zeros(0, dtype=int)
+            return []
         padded = np.pad(np.where(finite, measure, np.inf), 4, constant_values=np.inf)
         t = np.pad(sweep.t, 4, mode="edge")
         centre = slice(4, 4 + len(measure))
@@ -863,7 +879,8 @@ class _StratifiedChain:
             reach = np.full(len(measure), self.wire_spacing)
         else:
             reach = 2.0 * np.maximum(np.abs(t[5:-3] - sweep.t), np.abs(t[3:-5] - sweep.t))
-        return np.flatnonzero(minimum & (measure <= 2.0 * slope * reach))
+        chosen = np.flatnonzero(minimum & (measure <= 2.0 * slope * reach))
+        return [(int(i), float(measure[i] / slope[i]) if slope[i] > 0 else 0.0) for i in chosen]
 
     def _refine(self, family: _Family, sweep: _Sweep, node: int, index: int, labels, level: int):
         """Least squares over the family's free coordinates for a zero of a node's measure near a sample:
@@ -891,7 +908,9 @@ class _StratifiedChain:
                 return result.pairs[0].ravel() / self.model.column_scale
             return result.coefficients[0]
 
-        solution = least_squares(residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        solution = least_squares(
+            residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=40
+        )
         specs = specs_at(solution.x)
         prefix = self._prefix(specs)
         if prefix is None or not self._level(prefix[None, :]).free[0]:

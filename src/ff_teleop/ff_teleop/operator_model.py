@@ -30,11 +30,11 @@ class OperatorConfig:
     behaviour: str = "approach"
     reaction_delay: float = 0.3
     """s between what the operator sees and what he commands."""
-    gain: float = 0.4
+    gain: float = 0.15
     """1/s: commanded speed per unit of perceived error."""
-    max_speed: float = 0.05
+    max_speed: float = 0.01
     """m/s, the largest linear speed he commands."""
-    max_angular_speed: float = 0.05
+    max_angular_speed: float = 0.01
     """rad/s, the largest angular speed he commands."""
     linear_noise: float = 0.002
     """m/s, standard deviation of the tremor on each linear axis."""

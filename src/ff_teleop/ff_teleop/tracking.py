@@ -178,6 +178,18 @@ class RelativeReference:
         """Make the reference coincide with the end-effector now (on a mode switch, after a halt)."""
         self._relative = pose_to_se3(frame_pose).actInv(pose_to_se3(ee_pose))
 
+    def desired(
+        self, frame_pose: np.ndarray, frame_twist: np.ndarray, operator_twist: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Desired pose and twist ``v_d`` now; ``operator_twist`` (F's axes, relative to F, at the
+        end-effector) enters ``v_d`` as feed-forward."""
+        return compose_motion(frame_pose, frame_twist, se3_to_pose(self._relative), operator_twist)
+
+    def advance(self, operator_twist: np.ndarray, dt: float) -> None:
+        """Move the reference relative to F by ``operator_twist`` (F's axes) over ``dt`` seconds."""
+        self._relative.rotation = pin.exp3(operator_twist[3:] * dt) @ self._relative.rotation
+        self._relative.translation = self._relative.translation + operator_twist[:3] * dt
+
     def step(
         self,
         frame_pose: np.ndarray,
@@ -185,13 +197,7 @@ class RelativeReference:
         operator_twist: np.ndarray,
         dt: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Desired pose and twist ``v_d`` now, then advance the reference by ``operator_twist`` over dt.
-
-        ``operator_twist`` is in F's axes, relative to F, at the end-effector. The returned twist
-        includes it as feed-forward.
-        """
-        desired = compose_motion(frame_pose, frame_twist, se3_to_pose(self._relative), operator_twist)
-        rotation = self._relative.rotation
-        self._relative.rotation = pin.exp3(operator_twist[3:] * dt) @ rotation
-        self._relative.translation = self._relative.translation + operator_twist[:3] * dt
+        """:meth:`desired` now, then :meth:`advance` by the whole ``operator_twist``."""
+        desired = self.desired(frame_pose, frame_twist, operator_twist)
+        self.advance(operator_twist, dt)
         return desired

@@ -265,10 +265,13 @@ class TeleopNode(Node):
             self.reference_valid = True
         # The operator's twist is relative to the docking frame: rotate it into that frame's axes.
         in_frame_axes = twist_in_frame_axes(operator_twist, frame_pose[3:])
-        desired_pose, desired_twist = self.reference.step(frame_pose, frame_twist, in_frame_axes, self.dt)
-        return self.resolver.track(
+        desired_pose, desired_twist = self.reference.desired(frame_pose, frame_twist, in_frame_axes)
+        result = self.resolver.track(
             self.q, self.base_pose, desired_pose, desired_twist, self.gain, self.target_pose
         )
+        # Anti-windup: the reference moves only as far as the arm could follow the operator this cycle.
+        self.reference.advance(in_frame_axes * result.scale, self.dt)
+        return result
 
     def coasting(self, now: Time, command_age: float) -> Resolution:
         """Stale command: the last rates ramp linearly to zero over stop_time."""

@@ -1,0 +1,476 @@
+"""Multi-start optimisation of the initial configuration q0 (paper section 5.2-5.3).
+
+Each start maximises the tracked arc (:class:`ff_planner.cost.TrackingCost`) over the joint limits
+with SQP (scipy's SLSQP), the constraints at t = 0 given to it as explicit inequalities: good optima sit
+on that boundary, and one step past it the arc drops to zero. Starts are the paper's five Figure-4 sets
+(on our robot just five diverse guesses), the user's guesses and a space-filling sample (scrambled
+Sobol, screened for feasibility at t = 0), run in parallel over the cores. A start infeasible at t = 0
+is first moved to the nearest configuration with some margin (the arc is zero, hence flat, out there).
+
+Every evaluated configuration is remembered and each start reports the best one, so no start ever
+returns less than its initial guess, whatever the optimizer's last iterate. Derivative-free methods
+(COBYQA, COBYLA, Nelder-Mead) are selectable for comparison.
+
+Reproducibility: each start is a deterministic computation, starts are independent and the table is in
+start order, so the same seed gives the same table — provided BLAS runs single-threaded (a threaded
+OpenBLAS reduces in a scheduling-dependent order). Worker processes are started with
+OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=1 in their environment before numpy loads
+(:func:`worker_thread_count` checks it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import multiprocessing
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.stats import qmc
+
+from ff_planner.cost import StopReason, TrackingCost, TrackingResult
+from ff_planner.problem import FIGURE_4_SETS, PlanningProblem
+
+METHODS = ("SLSQP", "COBYQA", "COBYLA", "Nelder-Mead")
+DERIVATIVE_FREE = ("COBYQA", "COBYLA", "Nelder-Mead")
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizerSettings:
+    """How to search; validated on construction."""
+
+    method: str = "SLSQP"
+    max_iterations: int = 8
+    """SLSQP iterations per start (each costs about n + 2 tracking simulations); for the
+    derivative-free methods the budget is the same number of simulations: max_iterations * (n + 2)."""
+    tolerance: float = 1e-3
+    """SLSQP's ftol on arc / max_arc (1e-3 of 360 deg: 0.36 deg)."""
+    finite_difference_step: float = 1e-6
+    """Absolute step (rad) of SLSQP's forward differences."""
+    figure4_sets: bool = True
+    """Start from the paper's five Figure-4 sets."""
+    initial_guesses: tuple[tuple[float, ...], ...] = ()
+    """The user's starts (rad)."""
+    sample_starts: int = 0
+    """Space-filling starts, drawn from a scrambled Sobol sequence and kept if feasible at t = 0."""
+    seed: int = 0
+    """Seed of the space-filling sample."""
+    screening_factor: int = 64
+    """Sobol points drawn per space-filling start wanted (the rest are infeasible at t = 0)."""
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        for name, minimum in (("max_iterations", 1), ("sample_starts", 0), ("seed", 0), ("screening_factor", 1)):
+            value = getattr(self, name)
+            if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < minimum:
+                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        for name in ("tolerance", "finite_difference_step"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        guesses = []
+        for k, guess in enumerate(self.initial_guesses):
+            array = np.asarray(guess, dtype=float)
+            if array.shape != (7,) or not np.isfinite(array).all():
+                raise ValueError(f"initial guess {k + 1} must be 7 finite joint values (rad), got {guess!r}")
+            guesses.append(tuple(array.tolist()))
+        object.__setattr__(self, "initial_guesses", tuple(guesses))
+
+    @property
+    def evaluation_budget(self) -> int:
+        """Tracking simulations a derivative-free start may use."""
+        return self.max_iterations * (7 + 2)
+
+
+@dataclasses.dataclass(frozen=True)
+class Start:
+    """An initial guess and where it came from."""
+
+    origin: str
+    q0: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class StartOutcome:
+    """One row of the per-start table (Figure 4, plus evaluations and time)."""
+
+    origin: str
+    initial_q: np.ndarray
+    initial_arc_deg: float
+    q: np.ndarray
+    """The best configuration evaluated from this start."""
+    result: TrackingResult
+    """Its tracking result (arc, stop reason, stop time)."""
+    evaluations: int
+    iterations: int
+    compute_time: float
+    message: str
+
+    @property
+    def arc_deg(self) -> float:
+        return self.result.arc_deg
+
+
+@dataclasses.dataclass(frozen=True)
+class Optimization:
+    """The answer: the best start's configuration and the chaser state it implies, and the table."""
+
+    problem: PlanningProblem
+    settings: OptimizerSettings
+    starts: tuple[StartOutcome, ...]
+    """In start order (Figure-4 sets, user's guesses, samples); cancelled starts are missing."""
+    compute_time: float
+    cancelled: bool = False
+
+    @property
+    def best(self) -> StartOutcome:
+        if not self.starts:
+            raise ValueError("no start finished")
+        return max(self.starts, key=lambda s: s.arc_deg)
+
+    @property
+    def base_pose(self) -> np.ndarray:
+        """Initial base_link pose in world for the best q0."""
+        return self.problem.base_pose(self.best.q)
+
+    @property
+    def evaluations(self) -> int:
+        return sum(s.evaluations for s in self.starts)
+
+
+class Cancelled(Exception):
+    """Raised inside a start's objective when its optimisation was cancelled."""
+
+
+# ------------------------------------------------------------------------------------------ starts
+def build_starts(problem: PlanningProblem, settings: OptimizerSettings, cost: TrackingCost | None = None) -> list[Start]:
+    """The starts in table order: Figure-4 sets, the user's guesses, the space-filling sample.
+
+    ValueError if a user's guess lies outside the joint limits.
+    """
+    starts = []
+    if settings.figure4_sets:
+        starts += [Start(f"figure4_set{k + 1}", q) for k, q in enumerate(FIGURE_4_SETS)]
+    for k, guess in enumerate(settings.initial_guesses):
+        starts.append(Start(f"user{k + 1}", tuple(problem.check_configuration(f"initial guess {k + 1}", guess))))
+    if settings.sample_starts:
+        cost = cost or TrackingCost(problem)
+        samples = space_filling_starts(cost, settings.sample_starts, settings.seed, settings.screening_factor)
+        starts += [Start(f"sample{k + 1}", tuple(q.tolist())) for k, q in enumerate(samples)]
+    if not starts:
+        raise ValueError("no starts: enable the Figure-4 sets, give initial guesses or ask for samples")
+    return starts
+
+
+def space_filling_starts(cost: TrackingCost, count: int, seed: int, screening_factor: int = 64) -> list[np.ndarray]:
+    """The first ``count`` points of a scrambled Sobol sequence over the joint limits that satisfy the
+    constraints at t = 0 (fewer if not enough of ``count * screening_factor`` points do)."""
+    problem = cost.problem
+    draws = 2 ** math.ceil(math.log2(count * screening_factor))  # Sobol points come in powers of two
+    unit = qmc.Sobol(d=problem.lower.size, scramble=True, seed=seed).random(draws)
+    candidates = qmc.scale(unit, problem.lower, problem.upper)
+    chosen = []
+    for q in candidates:
+        if (cost.initial_margins(q) > 0.0).all():
+            chosen.append(q)
+            if len(chosen) == count:
+                break
+    return chosen
+
+
+# ---------------------------------------------------------------------------------- one start
+_RESTORE_FLOORS = (0.1, 0.05, 1e-3)
+"""Margins a restored start gets at t = 0: rate 10 % below the limit, distance 5 cm above its minimum,
+manipulability 1e-3 above its minimum."""
+
+
+class _Objective:
+    """The arc as SLSQP sees it, with memory of the best evaluated point and a cancellation check."""
+
+    def __init__(self, cost: TrackingCost, should_stop: Callable[[], bool]):
+        self.cost = cost
+        self.should_stop = should_stop
+        self.best_q: np.ndarray | None = None
+        self.best: TrackingResult | None = None
+        self._last_margins: tuple[bytes, np.ndarray] | None = None
+
+    def arc(self, q: np.ndarray) -> TrackingResult:
+        if self.should_stop():
+            raise Cancelled
+        q = np.clip(q, self.cost.lower, self.cost.upper)  # SLSQP may step 1 ulp past a bound
+        result = self.cost.evaluate(q)
+        self.remember(q, result)
+        return result
+
+    def remember(self, q: np.ndarray, result: TrackingResult) -> None:
+        self._last_margins = (q.tobytes(), result.initial_margins)
+        if self.best is None or result.arc_deg > self.best.arc_deg:
+            self.best, self.best_q = result, q.copy()
+
+    def negative_arc(self, q: np.ndarray) -> float:
+        return -self.arc(q).arc_deg / self.cost.problem.max_arc_deg
+
+    def margins(self, q: np.ndarray) -> np.ndarray:
+        """Rate, distance and manipulability margins at t = 0 (joint limits are SQP's bounds)."""
+        q = np.clip(q, self.cost.lower, self.cost.upper)
+        if self._last_margins is not None and self._last_margins[0] == q.tobytes():
+            return self._last_margins[1][1:]
+        return self.cost.initial_margins(q)[1:]
+
+
+def optimize_start(
+    cost: TrackingCost,
+    start: Start,
+    settings: OptimizerSettings,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> StartOutcome:
+    """Optimise one start in this process; on cancellation the best point so far is returned."""
+    began = time.perf_counter()
+    evaluations_before = cost.evaluations
+    objective = _Objective(cost, should_stop)
+    q0 = np.asarray(start.q0, dtype=float)
+    initial = cost.evaluate(q0)
+    objective.remember(q0, initial)
+    iterations, message = 0, ""
+    try:
+        x = q0 if (initial.initial_margins[1:] > 0.0).all() else _restore(objective, q0)
+        iterations, message = _maximise(objective, x, settings)
+    except Cancelled:
+        message = "cancelled"
+    return StartOutcome(
+        origin=start.origin,
+        initial_q=q0,
+        initial_arc_deg=initial.arc_deg,
+        q=objective.best_q,
+        result=objective.best,
+        evaluations=cost.evaluations - evaluations_before,
+        iterations=iterations,
+        compute_time=time.perf_counter() - began,
+        message=message,
+    )
+
+
+def _restore(objective: _Objective, q0: np.ndarray) -> np.ndarray:
+    """The configuration nearest q0 with the t = 0 margins above :data:`_RESTORE_FLOORS` (cheap: no
+    tracking simulation, one resolver call per constraint evaluation)."""
+    cost = objective.cost
+    floors = np.array(_RESTORE_FLOORS)
+    result = minimize(
+        lambda q: float((q - q0) @ (q - q0)),
+        q0,
+        jac=lambda q: 2.0 * (q - q0),
+        method="SLSQP",
+        bounds=list(zip(cost.lower, cost.upper, strict=True)),
+        constraints=[{"type": "ineq", "fun": lambda q: objective.margins(q) - floors}],
+        options={"maxiter": 50},
+    )
+    restored = np.clip(result.x, cost.lower, cost.upper)
+    objective.arc(restored)
+    return restored
+
+
+def _maximise(objective: _Objective, x0: np.ndarray, settings: OptimizerSettings) -> tuple[int, str]:
+    cost = objective.cost
+    bounds = list(zip(cost.lower, cost.upper, strict=True))
+    constraints = [{"type": "ineq", "fun": objective.margins}]
+    if settings.method == "SLSQP":
+        options = {"maxiter": settings.max_iterations, "ftol": settings.tolerance, "eps": settings.finite_difference_step}
+    elif settings.method == "COBYQA":
+        options = {"maxfev": settings.evaluation_budget, "initial_tr_radius": 0.1}
+    elif settings.method == "COBYLA":
+        options = {"maxiter": settings.evaluation_budget, "rhobeg": 0.1}
+    else:  # Nelder-Mead: bounds only; the arc is zero where the t = 0 constraints fail
+        options = {"maxfev": settings.evaluation_budget, "initial_simplex": _simplex(x0, cost, 0.1)}
+        constraints = ()
+    result = minimize(
+        objective.negative_arc,
+        x0,
+        method=settings.method,
+        bounds=bounds,
+        constraints=constraints,
+        options=options,
+    )
+    return int(getattr(result, "nit", 0)), str(result.message)
+
+
+def _simplex(x0: np.ndarray, cost: TrackingCost, size: float) -> np.ndarray:
+    """Nelder-Mead's initial simplex: x0 and one step of ``size`` rad per joint, inward from the limits."""
+    simplex = np.tile(x0, (x0.size + 1, 1))
+    for i in range(x0.size):
+        step = size if x0[i] + size <= cost.upper[i] else -size
+        simplex[i + 1, i] += step
+    return simplex
+
+
+# -------------------------------------------------------------------------------- worker pool
+_ENVIRONMENT_LOCK = threading.Lock()
+_SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+_CANCEL_SLOTS = 64
+
+_worker_flags = None
+_worker_costs: dict[PlanningProblem, TrackingCost] = {}
+
+
+@contextlib.contextmanager
+def _single_thread_blas_environment():
+    """BLAS pinned to one thread in the environment child processes start with (numpy reads it on load)."""
+    with _ENVIRONMENT_LOCK:
+        saved = {name: os.environ.get(name) for name in _SINGLE_THREAD_BLAS}
+        os.environ.update(_SINGLE_THREAD_BLAS)
+        try:
+            yield
+        finally:
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+
+
+def _init_worker(flags) -> None:
+    global _worker_flags
+    _worker_flags = flags
+
+
+def _worker_cost(problem: PlanningProblem) -> TrackingCost:
+    if problem not in _worker_costs:
+        if len(_worker_costs) >= 8:  # a long-running node sees many problems; keep the recent ones
+            _worker_costs.pop(next(iter(_worker_costs)))
+        _worker_costs[problem] = TrackingCost(problem)
+    return _worker_costs[problem]
+
+
+def _run_start(problem: PlanningProblem, start: Start, settings: OptimizerSettings, slot: int) -> StartOutcome | None:
+    """A start in a worker; None when its optimisation was cancelled before it began."""
+    if _worker_flags[slot]:
+        return None
+    return optimize_start(_worker_cost(problem), start, settings, lambda: bool(_worker_flags[slot]))
+
+
+def _run_screening(problem: PlanningProblem, settings: OptimizerSettings) -> list[Start]:
+    return build_starts(problem, settings, _worker_cost(problem))
+
+
+def worker_thread_count() -> tuple[int, str | None]:
+    """(threads of this process, OPENBLAS_NUM_THREADS): run in a worker to check BLAS is pinned.
+
+    A pool worker runs tasks in its main thread, so anything above 1 is a BLAS thread pool."""
+    return len(os.listdir("/proc/self/task")), os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+class Planner:
+    """A pool of worker processes running starts; thread-safe, several optimisations may share it.
+
+    >>> with Planner(workers=1) as planner:  # doctest: +SKIP
+    ...     answer = planner.optimize(PlanningProblem(), OptimizerSettings())
+    """
+
+    def __init__(self, workers: int | None = None):
+        self.workers = workers or len(os.sched_getaffinity(0))
+        context = multiprocessing.get_context("forkserver")
+        # The fork server imports only this module (not the caller's __main__, e.g. a ROS node), so
+        # workers fork from a process that loaded numpy with the pinned environment.
+        context.set_forkserver_preload(["ff_planner.optimize"])
+        self._flags = context.Array("b", _CANCEL_SLOTS, lock=False)
+        self._free_slots = list(range(_CANCEL_SLOTS))
+        self._slots_lock = threading.Lock()
+        with _single_thread_blas_environment():
+            self._pool = context.Pool(self.workers, initializer=_init_worker, initargs=(self._flags,))
+
+    def close(self) -> None:
+        self._pool.terminate()
+        self._pool.join()
+
+    def __enter__(self) -> Planner:
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self.close()
+
+    def worker_thread_counts(self) -> list[tuple[int, str | None]]:
+        """:func:`worker_thread_count` from as many tasks as there are workers."""
+        return [self._pool.apply_async(worker_thread_count).get(60) for _ in range(self.workers)]
+
+    def optimize(
+        self,
+        problem: PlanningProblem,
+        settings: OptimizerSettings,
+        on_start_done: Callable[[StartOutcome, int, int], None] | None = None,
+        cancel: threading.Event | None = None,
+    ) -> Optimization:
+        """Run every start; ``on_start_done(outcome, finished, total)`` as each finishes (any thread).
+
+        Setting ``cancel`` stops the remaining starts (running ones return their best so far)."""
+        began = time.perf_counter()
+        cancel = cancel or threading.Event()
+        starts = self._pool.apply(_run_screening, (problem, settings)) if settings.sample_starts else build_starts(problem, settings)
+        slot = self._take_slot()
+        try:
+            done: queue.Queue = queue.Queue()
+            for index, start in enumerate(starts):
+                self._pool.apply_async(
+                    _run_start,
+                    (problem, start, settings, slot),
+                    callback=lambda outcome, index=index: done.put((index, outcome)),
+                    error_callback=lambda error, index=index: done.put((index, error)),
+                )
+            outcomes: dict[int, StartOutcome | None] = {}
+            errors = []
+            while len(outcomes) < len(starts):
+                try:
+                    index, outcome = done.get(timeout=0.05)
+                except queue.Empty:
+                    if cancel.is_set():
+                        self._flags[slot] = 1
+                    continue
+                if isinstance(outcome, BaseException):
+                    errors.append(outcome)
+                    self._flags[slot] = 1  # stop this optimisation's other starts, then report
+                    outcome = None
+                outcomes[index] = outcome
+                if outcome is not None and on_start_done is not None:
+                    on_start_done(outcome, sum(o is not None for o in outcomes.values()), len(starts))
+        finally:
+            self._flags[slot] = 0
+            self._release_slot(slot)
+        if errors:
+            raise errors[0]
+        table = tuple(outcomes[i] for i in sorted(outcomes) if outcomes[i] is not None)
+        return Optimization(problem, settings, table, time.perf_counter() - began, cancel.is_set())
+
+    def _take_slot(self) -> int:
+        with self._slots_lock:
+            if not self._free_slots:
+                raise RuntimeError(f"more than {_CANCEL_SLOTS} optimisations at once")
+            return self._free_slots.pop()
+
+    def _release_slot(self, slot: int) -> None:
+        with self._slots_lock:
+            self._free_slots.append(slot)
+
+
+def optimize(
+    problem: PlanningProblem | None = None,
+    settings: OptimizerSettings | None = None,
+    workers: int | None = None,
+    on_start_done: Callable[[StartOutcome, int, int], None] | None = None,
+) -> Optimization:
+    """One multi-start optimisation with a pool of its own (for notebooks and scripts)."""
+    with Planner(workers) as planner:
+        return planner.optimize(problem or PlanningProblem(), settings or OptimizerSettings(), on_start_done)
+
+
+def reason_counts(outcomes: Sequence[StartOutcome]) -> dict[StopReason, int]:
+    """How many starts stopped for each reason."""
+    counts = dict.fromkeys(StopReason, 0)
+    for outcome in outcomes:
+        counts[outcome.result.stop_reason] += 1
+    return counts

@@ -1,0 +1,19 @@
+# Parameters of operator_station: the scripted operator (ff_teleop.operator_model).
+/**:
+  ros__parameters:
+    robot: tecsas
+    urdf_path: ""
+    ee_frame: ee
+    behaviour: approach      # approach (tracking mode) | follow (jog mode)
+    rate: 50.0               # Hz
+    reaction_delay: 0.3      # s
+    gain: 0.15               # 1/s
+    max_speed: 0.01          # m/s
+    max_angular_speed: 0.01  # rad/s
+    linear_noise: 0.002      # m/s
+    angular_noise: 0.002     # rad/s
+    seed: 0
+    duration: 0.0            # s (0: until stopped)
+    set_teleop_mode: true
+    teleop_node: /ff_teleop
+    target_urdf: ""

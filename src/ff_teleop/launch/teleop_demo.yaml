@@ -1,0 +1,52 @@
+# The grasp approach of section 5.2: ff_sim (tecsas, target spinning at 4 deg/s, docking point on a
+# 0.4 m circle), ff_kinematics, ff_teleop in tracking mode, the scripted operator station closing the
+# standoff to the docking point, everything recorded. Run by `make demo` (python -m ff_teleop.demo),
+# which computes the start arguments; by hand:
+#   ff launch install/ff_teleop/share/ff_teleop/launch/teleop_demo.yaml bag_dir:=bags/x q0:="[...]" ...
+arguments:
+  bag_dir: bags/teleop_demo
+  duration: "60.0"
+  q0: "[0.392, -0.475, -0.45, 1.43, -1.133, 0.497, -1.728]"
+  base_pose: "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]"
+  target_pose: "[3.5, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0]"
+  target_angular_velocity: "[0.0, 0.0, 0.06981317007977318]"
+processes:
+  - name: recorder
+    command: [ff, record, -o, $(var bag_dir), --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*|ff_teleop/.*)$"]
+    ready: "ff record: ready"
+    required: false
+  - name: ff_sim
+    package: ff_kinematics
+    executable: sim_node
+    parameters: [$(find-pkg-share ff_kinematics)/config/sim.yaml]
+    ros_arguments:
+      - -p
+      - "initial_joint_positions:=$(var q0)"
+      - -p
+      - "initial_base_pose:=$(var base_pose)"
+      - -p
+      - "target_initial_pose:=$(var target_pose)"
+      - -p
+      - "target_angular_velocity:=$(var target_angular_velocity)"
+    ready: "simulating"
+  - name: ff_kinematics
+    package: ff_kinematics
+    executable: kinematics_node
+    parameters: [$(find-pkg-share ff_kinematics)/config/kinematics.yaml]
+  - name: ff_teleop
+    package: ff_teleop
+    executable: teleop_node
+    parameters: [$(find-pkg-share ff_teleop)/config/teleop.yaml]
+    ready: "teleop ready"
+  - name: operator_station
+    package: ff_teleop
+    executable: operator_station
+    parameters: [$(find-pkg-share ff_teleop)/config/operator_station.yaml]
+    ros_arguments: [-p, "duration:=$(var duration)"]
+    # The approach starts once the recorder hears every topic: DDS discovery here can take seconds.
+    wait_for:
+      - {process: recorder, line: "subscribed /joint_states "}
+      - {process: recorder, line: "subscribed /base_pose "}
+      - {process: recorder, line: "subscribed /target_pose "}
+      - {process: recorder, line: "subscribed /ff_teleop/status "}
+      - {process: recorder, line: "subscribed /joint_velocity_commands "}

@@ -1,6 +1,6 @@
 # ff — every set-up step lives here so that a fresh clone needs only `make demo` / `make test`.
 SHELL := /bin/bash
-.SHELLFLAGS := -eu -o pipefail -c
+.SHELLFLAGS := -e -o pipefail -c
 .DEFAULT_GOAL := demo
 
 PYTHON ?= python3.11

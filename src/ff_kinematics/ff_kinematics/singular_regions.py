@@ -665,25 +665,44 @@ class _StratifiedChain:
         self.known: dict[tuple, list[np.ndarray]] = {}  # special points found, per (family level, level, labels)
 
     def solve(self) -> list[tuple[np.ndarray, int, int, int]]:
-        """(joints (k, depth), swept joint, first free-tail joint (depth if none), dimension) per curve."""
-        pending = [_Family(())]
+        """(joints (k, depth), swept joint, first free-tail joint (depth if none), dimension) per curve.
+
+        Families are swept generation by generation; the candidate zeros of a generation are refined in
+        increasing order of their measure, each skipped if a zero already found lies about as near as
+        the candidate's measure over its slope (one isolated point is met by several wires).
+        """
+        generation = [_Family(())]
         seen: set = set()
         curves: list[tuple[np.ndarray, int, int, int]] = []
-        tail_points: dict[tuple, list[np.ndarray]] = {}
-        while pending:
-            family = pending.pop()
-            anchor = self._prefix(family.specs)
-            key = (family.level, *np.round(anchor, 7).tolist()) if anchor is not None else None
-            if key is None or key in seen:
-                continue
-            seen.add(key)
-            sweep = self._sweep(family, anchor)
-            curves += self._curves(family, sweep)
-            spawned, tails = self._spawn(family, sweep)
-            pending += spawned
-            for group, joints in tails:
-                tail_points.setdefault(group, []).append(joints)
-        for (tail, dimension, parameter), points in tail_points.items():
+        tails: list[tuple[tuple, np.ndarray]] = []
+        while generation:
+            spawned: list[_Family] = []
+            candidates = []
+            for family in generation:
+                anchor = self._prefix(family.specs)
+                key = None if anchor is None else (family.level, *np.round(anchor, 7).tolist())
+                if key is None or key in seen:
+                    continue
+                seen.add(key)
+                sweep = self._sweep(family, anchor)
+                curves += self._curves(family, sweep)
+                self._free_runs(family, sweep, spawned, tails)
+                candidates += self._candidates(family, sweep)
+            candidates.sort(key=lambda candidate: candidate.measure)
+            for candidate in candidates:
+                known = self.known.setdefault(candidate.group, [])
+                reach = 1.5 * candidate.distance + 0.75 * self.wire_spacing
+                if any(np.linalg.norm(candidate.prefix - point) <= reach for point in known):
+                    continue
+                specs = self._refine(candidate)
+                if specs is not None:
+                    known.append(self._prefix(specs))
+                    self._new_piece(specs, candidate.level, len(candidate.family.variables), spawned, tails)
+            generation = spawned
+        grouped: dict[tuple, list[np.ndarray]] = {}
+        for group, joints in tails:
+            grouped.setdefault(group, []).append(joints)
+        for (tail, dimension, parameter), points in grouped.items():
             for chain in _chain_points(np.array(points), 2.0 * self.wire_spacing):
                 curves.append((chain, parameter, tail, dimension))
         return curves
@@ -814,33 +833,27 @@ class _StratifiedChain:
         ]
 
     # -- where deeper joints become free: new families and free tails
-    def _spawn(self, family: _Family, sweep: _Sweep) -> tuple[list[_Family], list[tuple[tuple, np.ndarray]]]:
-        spawned: list[_Family] = []
-        tails: list[tuple[tuple, np.ndarray]] = []
-        extent = len(family.variables)
-        for node in range(sweep.measure.shape[1]):
-            depth_index = int(math.log2(node + 1))
-            level = family.level + 1 + depth_index
-            labels = tuple(("root", b) for b in _labels(node - (2**depth_index - 1), depth_index))
+    def _node_labels(self, family: _Family, node: int) -> tuple[int, tuple[_Spec, ...], int]:
+        """(level, root specs of the path to it, index of its first full path) of a deeper chain node."""
+        depth_index = int(math.log2(node + 1))
+        index = node - (2**depth_index - 1)
+        level = family.level + 1 + depth_index
+        labels = tuple(("root", label) for label in _labels(index, depth_index))
+        return level, labels, index << (self.depth - level)
+
+    def _free_runs(self, family: _Family, sweep: _Sweep, spawned: list, tails: list) -> None:
+        """Samples where a deeper joint is free: all along the sweep (a wider piece, a new family at every
+        wire sample) or at isolated samples (a special point hit exactly)."""
+        for node in range(sweep.free.shape[1]):
+            level, labels, _ = self._node_labels(family, node)
             for start, end in _runs(sweep.free[:, node]):
-                along = end - start >= 3  # free all along: a wider piece, drawn by wires
+                along = end - start >= 3
                 for i in range(start, end):
                     if along and not sweep.wire[i]:
                         continue
                     specs = (*family.specs, ("free", float(sweep.t[i]), along), *labels)
-                    self._new_piece(specs if along else _pinned(specs), level, extent + along, spawned, tails)
-            path = (node - (2**depth_index - 1)) << (self.depth - level)
-            known = self.known.setdefault((family.level, level, labels), [])
-            for i, distance in self._candidates(family, sweep, node):
-                # A zero of the measure lies about measure / slope from the sample: skip it if already found.
-                prefix = sweep.configurations[i, path, :level]
-                if any(np.linalg.norm(prefix - point) <= 1.5 * distance + 2.0 * self.max_step for point in known):
-                    continue
-                specs = self._refine(family, sweep, node, i, labels, level)
-                if specs is not None:
-                    known.append(self._prefix(specs))
-                    self._new_piece(specs, level, extent, spawned, tails)
-        return spawned, tails
+                    extent = len(family.variables) + along
+                    self._new_piece(specs if along else _pinned(specs), level, extent, spawned, tails)
 
     def _new_piece(self, specs, level: int, extent: int, spawned: list, tails: list) -> None:
         """A point where joint ``level`` is free, extending along ``extent`` coordinates: a free tail to
@@ -856,46 +869,57 @@ class _StratifiedChain:
         else:
             spawned.append(_Family(specs))
 
-    def _candidates(self, family: _Family, sweep: _Sweep, node: int) -> list[tuple[int, float]]:
-        """Samples where a node's measure has a local minimum low enough to hide a zero nearby: below twice
-        its slope times the distance to the next wire (families with free coordinates) or to the
-        neighbouring samples (curves)."""
-        measure = np.where(sweep.free[:, node], np.nan, sweep.measure[:, node])
-        finite = np.isfinite(measure)
-        if finite.sum() < 2:
-            return []
-        padded = np.pad(np.where(finite, measure, np.inf), 4, constant_values=np.inf)
+    def _candidates(self, family: _Family, sweep: _Sweep) -> list[_Candidate]:
+        """Interior local minima of each node's measure low enough to hide a zero nearby: below its slope
+        times the distance to the next wire (families with free coordinates) or to the neighbouring
+        samples (curves)."""
+        found = []
         t = np.pad(sweep.t, 4, mode="edge")
-        centre = slice(4, 4 + len(measure))
-        minimum = finite & (padded[centre] <= padded[3:-5]) & (padded[centre] <= padded[5:-3])
-        slope = np.zeros(len(measure))
-        for offset in (-4, -3, -2, -1, 1, 2, 3, 4):
-            other = padded[4 + offset : 4 + offset + len(measure)]
-            run = np.abs(t[4 + offset : 4 + offset + len(measure)] - sweep.t)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                rate = np.where(np.isfinite(other) & (run > 0), np.abs(other - measure) / run, 0.0)
-            slope = np.maximum(slope, np.nan_to_num(rate))
-        if family.variables:
-            reach = np.full(len(measure), self.wire_spacing)
-        else:
-            reach = 2.0 * np.maximum(np.abs(t[5:-3] - sweep.t), np.abs(t[3:-5] - sweep.t))
-        chosen = np.flatnonzero(minimum & (measure <= 2.0 * slope * reach))
-        return [(int(i), float(measure[i] / slope[i]) if slope[i] > 0 else 0.0) for i in chosen]
+        for node in range(sweep.measure.shape[1]):
+            measure = np.where(sweep.free[:, node], np.nan, sweep.measure[:, node])
+            padded = np.pad(measure, 4, constant_values=np.nan)
+            before, after = padded[3:-5], padded[5:-3]
+            with np.errstate(invalid="ignore"):
+                minimum = (measure <= before) & (measure <= after)  # False next to a gap or an end
+            if not minimum.any():
+                continue
+            slope = np.zeros(len(measure))
+            for offset in (-4, -3, -2, -1, 1, 2, 3, 4):
+                other = padded[4 + offset : 4 + offset + len(measure)]
+                run = np.abs(t[4 + offset : 4 + offset + len(measure)] - sweep.t)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    slope = np.fmax(slope, np.where(run > 0, np.abs(other - measure) / run, np.nan))
+            if family.variables:
+                reach = np.full(len(measure), self.wire_spacing)
+            else:
+                reach = np.maximum(np.abs(t[5:-3] - sweep.t), np.abs(t[3:-5] - sweep.t))
+            level, labels, path = self._node_labels(family, node)
+            for i in np.flatnonzero(minimum & (measure <= slope * reach)):
+                found.append(
+                    _Candidate(
+                        family=family,
+                        t=float(sweep.t[i]),
+                        kind=int(sweep.kind[i, node]),
+                        level=level,
+                        labels=labels,
+                        measure=float(measure[i]),
+                        distance=float(measure[i] / slope[i]) if slope[i] > 0 else 0.0,
+                        prefix=sweep.configurations[i, path, :level].copy(),
+                    )
+                )
+        return found
 
-    def _refine(self, family: _Family, sweep: _Sweep, node: int, index: int, labels, level: int):
-        """Least squares over the family's free coordinates for a zero of a node's measure near a sample:
-        the specs (all pinned) of the point where joint ``level`` is free, or None."""
+    def _refine(self, candidate: _Candidate) -> tuple[_Spec, ...] | None:
+        """Least squares for a zero of a node's measure near a candidate: first along the sweep alone
+        (a special curve crossing it), then with the family's free coordinates too (an isolated point
+        beside it). The specs (all pinned) of the point where joint ``level`` is free, or None."""
+        family, level, labels = candidate.family, candidate.level, candidate.labels
         variables = family.variables
-        kind = int(sweep.kind[index, node])
-        lower = np.array([self.lower[k] for k in (*variables, family.level)])
-        upper = np.array([self.upper[k] for k in (*variables, family.level)])
-        start = np.array([family.specs[k][1] for k in variables] + [sweep.t[index]])
-        start = np.clip(start, lower + 1e-9 * (upper - lower), upper - 1e-9 * (upper - lower))
-        size = 2 * level if kind == _REFERENCE_VANISHES else 3
+        size = 2 * level if candidate.kind == _REFERENCE_VANISHES else 3
 
         def specs_at(x: np.ndarray) -> tuple[_Spec, ...]:
             specs = list(family.specs)
-            for k, value in zip(variables, x[:-1], strict=True):
+            for k, value in zip(variables, x[:-1], strict=False):
                 specs[k] = ("free", float(value), False)
             return _pinned((*specs, ("free", float(x[-1]), False), *labels))
 
@@ -904,18 +928,53 @@ class _StratifiedChain:
             if prefix is None:
                 return np.ones(size)
             result = self._level(prefix[None, :])
-            if kind == _REFERENCE_VANISHES:
+            if candidate.kind == _REFERENCE_VANISHES:
                 return result.pairs[0].ravel() / self.model.column_scale
             return result.coefficients[0]
 
-        solution = least_squares(
-            residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=40
-        )
-        specs = specs_at(solution.x)
-        prefix = self._prefix(specs)
-        if prefix is None or not self._level(prefix[None, :]).free[0]:
-            return None
-        return specs
+        coordinates = [family.specs[k][1] for k in variables]
+        swept = (family.level,)
+        for free in ((), tuple(variables)) if variables else ((),):
+            indices = (*free, *swept)
+            lower, upper = self.lower[list(indices)], self.upper[list(indices)]
+            start = np.clip(
+                np.array([*coordinates[: len(free)], candidate.t]),
+                lower + 1e-9 * (upper - lower),
+                upper - 1e-9 * (upper - lower),
+            )
+
+            def partial(x, free=free):
+                return residual(np.concatenate([x[:-1], coordinates[len(free) :], x[-1:]]) if free else
+                                np.concatenate([coordinates, x]))
+
+            solution = least_squares(
+                partial, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=40
+            )
+            x = np.concatenate([solution.x[:-1], solution.x[-1:]]) if free else np.concatenate([coordinates, solution.x])
+            specs = specs_at(x)
+            prefix = self._prefix(specs)
+            if prefix is not None and self._level(prefix[None, :]).free[0]:
+                return specs
+            candidate = _Candidate(**{**candidate.__dict__, "t": float(x[-1])})
+        return None
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """A sample of a family where a deeper node's measure has a promising local minimum."""
+
+    family: _Family
+    t: float
+    kind: int
+    level: int
+    labels: tuple[_Spec, ...]
+    measure: float
+    distance: float  # measure / slope: roughly how far the zero may be
+    prefix: np.ndarray  # joint values up to the node
+
+    @property
+    def group(self) -> tuple:
+        return (self.family.level, self.level, self.labels)
 
 
 def _pinned(specs: tuple[_Spec, ...]) -> tuple[_Spec, ...]:

@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import least_squares, minimize
 from scipy.stats import qmc
 
 from ff_planner.cost import StopReason, TrackingCost, TrackingResult
@@ -259,20 +259,34 @@ def optimize_start(
 
 
 def _restore(objective: _Objective, q0: np.ndarray) -> np.ndarray:
-    """The configuration nearest q0 with the t = 0 margins above :data:`_RESTORE_FLOORS` (cheap: no
-    tracking simulation, one resolver call per constraint evaluation)."""
+    """A configuration near q0 with the t = 0 margins above :data:`_RESTORE_FLOORS` (cheap: no tracking
+    simulation, one resolver call per constraint evaluation).
+
+    First the nearest one (SLSQP on |q - q0|^2); when SLSQP cannot reach the feasible set from q0
+    (the constraints are far from linear there), the least-squares violation instead (always feasible
+    in our tests, but farther away).
+    """
     cost = objective.cost
     floors = np.array(_RESTORE_FLOORS)
-    result = minimize(
+
+    def excess(q):
+        return objective.margins(q) - floors
+
+    nearest = minimize(
         lambda q: float((q - q0) @ (q - q0)),
         q0,
         jac=lambda q: 2.0 * (q - q0),
         method="SLSQP",
         bounds=list(zip(cost.lower, cost.upper, strict=True)),
-        constraints=[{"type": "ineq", "fun": lambda q: objective.margins(q) - floors}],
+        constraints=[{"type": "ineq", "fun": excess}],
         options={"maxiter": 50},
     )
-    restored = np.clip(result.x, cost.lower, cost.upper)
+    restored = np.clip(nearest.x, cost.lower, cost.upper)
+    if not (excess(restored) >= -1e-9).all():
+        violation = least_squares(
+            lambda q: np.minimum(0.0, excess(q)), q0, bounds=(cost.lower, cost.upper), diff_step=1e-6
+        )
+        restored = np.clip(violation.x, cost.lower, cost.upper)
     objective.arc(restored)
     return restored
 

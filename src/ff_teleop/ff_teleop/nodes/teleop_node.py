@@ -253,6 +253,8 @@ class TeleopNode(Node):
         if self.command_frame == "ee":
             twist = rotate_twist(twist, self.robot.ee_pose(self.q, self.base_pose)[3:])
         if self.mode == TeleopStatus.MODE_TRACK:
+            if self.target_pose is None or self.target_twist is None:
+                return self.halted(resolver.at_rest(Status.COMMAND_STALE, "target_pose / target_twist missing"))
             return self.track(twist)
         return resolver.resolve(self.q, self.base_pose, twist, self.target_pose)
 

@@ -362,13 +362,15 @@ def _distance_to_polyline(vertices: np.ndarray, point: np.ndarray) -> float:
 def _check_singular(model: _ColumnModel, curves: tuple[SingularCurve, ...]) -> None:
     """Eq. (11) directly on every reported configuration: a failure here is a bug, not bad input."""
     for curve in curves:
-        for joints in curve.joints:
-            values = np.linalg.svd(model.columns(np.append(joints, 0.0)), compute_uv=False)
-            if values[-1] > SINGULARITY_TOLERANCE * values[0]:
-                raise RuntimeError(
-                    f"internal error: configuration {joints.tolist()} has sigma_min/sigma_max = "
-                    f"{values[-1] / values[0]:.3g} > {SINGULARITY_TOLERANCE:g}"
-                )
+        arm_q = np.column_stack([curve.joints, np.zeros(len(curve.joints))])
+        values = np.linalg.svd(model.fast_columns(arm_q), compute_uv=False)
+        ratio = values[:, -1] / values[:, 0]
+        if (ratio > SINGULARITY_TOLERANCE).any():
+            worst = int(np.argmax(ratio))
+            raise RuntimeError(
+                f"internal error: configuration {curve.joints[worst].tolist()} has sigma_min/sigma_max = "
+                f"{ratio[worst]:.3g} > {SINGULARITY_TOLERANCE:g}"
+            )
 
 
 # ------------------------------------------------------------------------------- eq. (10) on a model
@@ -392,6 +394,9 @@ class _ColumnModel:
         self.arm_v_index = slice(velocity_index[0], velocity_index[-1] + 1) if contiguous else np.array(velocity_index)
         self.total_mass = float(robot.total_mass)
         self.arm_continuous = np.array([model.nqs[j] == 2 for j in ids])
+        first = self.arm_q_index[0]
+        direct = not self.arm_continuous.any() and self.arm_q_index == list(range(first, first + len(ids)))
+        self.arm_q_slice = slice(first, first + len(ids)) if direct else None
         self.local_axes = np.array([self._revolute_axis(j) for j in ids])
         self.frame = self._paper_frame()
         for name in robot.wheel_joint_names:
@@ -417,8 +422,12 @@ class _ColumnModel:
         return column[3:]
 
     def _configure(self, arm_q: np.ndarray) -> np.ndarray:
-        """The Pinocchio configuration of an arm configuration (base at the world origin, wheels at 0)."""
+        """The Pinocchio configuration of an arm configuration (base at the world origin, wheels at 0);
+        ``arm_q`` may be shorter than the arm (the rest keeps its previous values)."""
         configuration = self.configuration
+        if self.arm_q_slice is not None:
+            configuration[self.arm_q_slice.start : self.arm_q_slice.start + len(arm_q)] = arm_q
+            return configuration
         for index, continuous, angle in zip(self.arm_q_index, self.arm_continuous, arm_q, strict=False):
             if continuous:
                 configuration[index : index + 2] = (math.cos(angle), math.sin(angle))
@@ -688,11 +697,11 @@ class _StratifiedChain:
                 curves += self._curves(family, sweep)
                 self._free_runs(family, sweep, spawned, tails)
                 candidates += self._candidates(family, sweep)
-            candidates.sort(key=lambda candidate: candidate.measure)
+            # Shallower joints first: a zero there also shows up as near-zeros of the deeper ones.
+            candidates.sort(key=lambda candidate: (candidate.level, candidate.measure))
             for candidate in candidates:
                 known = self.known.setdefault(candidate.group, [])
-                reach = 1.5 * candidate.distance + 0.75 * self.wire_spacing
-                if any(np.linalg.norm(candidate.prefix - point) <= reach for point in known):
+                if self._already_found(candidate):
                     continue
                 specs = self._refine(candidate)
                 if specs is not None:
@@ -832,6 +841,18 @@ class _StratifiedChain:
             for points, _, tail, dimension in _join_ends(runs, self.max_step, fold_partners)
         ]
 
+    def _already_found(self, candidate: _Candidate) -> bool:
+        """Whether a found zero of this node, or of a shallower node on its path, lies within about the
+        candidate's measure over its slope (plus most of a wire spacing)."""
+        reach = 1.5 * candidate.distance + 0.75 * self.wire_spacing
+        family = candidate.family
+        for level in range(family.level + 1, candidate.level + 1):
+            group = (family.level, level, candidate.labels[: level - family.level - 1])
+            for point in self.known.get(group, ()):
+                if np.linalg.norm(candidate.prefix[:level] - point) <= reach:
+                    return True
+        return False
+
     # -- where deeper joints become free: new families and free tails
     def _node_labels(self, family: _Family, node: int) -> tuple[int, tuple[_Spec, ...], int]:
         """(level, root specs of the path to it, index of its first full path) of a deeper chain node."""
@@ -932,30 +953,32 @@ class _StratifiedChain:
                 return result.pairs[0].ravel() / self.model.column_scale
             return result.coefficients[0]
 
-        coordinates = [family.specs[k][1] for k in variables]
-        swept = (family.level,)
-        for free in ((), tuple(variables)) if variables else ((),):
-            indices = (*free, *swept)
-            lower, upper = self.lower[list(indices)], self.upper[list(indices)]
-            start = np.clip(
-                np.array([*coordinates[: len(free)], candidate.t]),
-                lower + 1e-9 * (upper - lower),
-                upper - 1e-9 * (upper - lower),
-            )
+        coordinates = np.array([family.specs[k][1] for k in variables])
+        t = candidate.t
+        for vary_coordinates in (False, True) if variables else (False,):
+            indices = [*variables, family.level] if vary_coordinates else [family.level]
+            lower, upper = self.lower[indices], self.upper[indices]
+            margin = 1e-9 * (upper - lower)
+            start = np.clip(np.append(coordinates, t) if vary_coordinates else np.array([t]), lower + margin, upper - margin)
 
-            def partial(x, free=free):
-                return residual(np.concatenate([x[:-1], coordinates[len(free) :], x[-1:]]) if free else
-                                np.concatenate([coordinates, x]))
+            def full(x: np.ndarray, vary: bool = vary_coordinates) -> np.ndarray:
+                return x if vary else np.append(coordinates, x)
 
             solution = least_squares(
-                partial, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=40
+                lambda x, full=full: residual(full(x)),
+                start,
+                bounds=(lower, upper),
+                xtol=1e-15,
+                ftol=1e-15,
+                gtol=1e-15,
+                max_nfev=40,
             )
-            x = np.concatenate([solution.x[:-1], solution.x[-1:]]) if free else np.concatenate([coordinates, solution.x])
+            x = full(solution.x)
             specs = specs_at(x)
             prefix = self._prefix(specs)
             if prefix is not None and self._level(prefix[None, :]).free[0]:
                 return specs
-            candidate = _Candidate(**{**candidate.__dict__, "t": float(x[-1])})
+            coordinates, t = x[:-1], float(x[-1])
         return None
 
 

@@ -373,6 +373,12 @@ def _run_screening(problem: PlanningProblem, settings: OptimizerSettings) -> lis
     return build_starts(problem, settings, _worker_cost(problem))
 
 
+def negative_arc(q, problem: PlanningProblem) -> float:
+    """-arc (deg) from q, computed with the calling process's cached cost: for map-based global
+    optimisers, e.g. ``differential_evolution(negative_arc, ..., args=(problem,), workers=planner.map)``."""
+    return -_worker_cost(problem).evaluate(np.clip(q, problem.lower, problem.upper)).arc_deg
+
+
 def worker_thread_count() -> tuple[int, str | None]:
     """(threads of this process, OPENBLAS_NUM_THREADS): run in a worker to check BLAS is pinned.
 
@@ -409,6 +415,10 @@ class Planner:
     def __exit__(self, *_exc) -> None:
         self.close()
 
+    def map(self, function, iterable) -> list:
+        """``function`` over ``iterable`` in the workers (a top-level, picklable function)."""
+        return self._pool.map(function, iterable)
+
     def worker_thread_counts(self) -> list[tuple[int, str | None]]:
         """:func:`worker_thread_count` from as many tasks as there are workers."""
         return [self._pool.apply_async(worker_thread_count).get(60) for _ in range(self.workers)]
@@ -418,13 +428,14 @@ class Planner:
         problem: PlanningProblem,
         settings: OptimizerSettings,
         on_start_done: Callable[[StartOutcome, int, int], None] | None = None,
-        cancel: threading.Event | None = None,
+        should_cancel: Callable[[], bool] = lambda: False,
     ) -> Optimization:
-        """Run every start; ``on_start_done(outcome, finished, total)`` as each finishes (any thread).
+        """Run every start; ``on_start_done(outcome, finished, total)`` as each finishes (in this thread).
 
-        Setting ``cancel`` stops the remaining starts (running ones return their best so far)."""
+        Once ``should_cancel()`` (polled every 50 ms) is true the remaining starts are skipped and the
+        running ones return their best so far at their next tracking simulation."""
         began = time.perf_counter()
-        cancel = cancel or threading.Event()
+        cancelled = False
         starts = self._pool.apply(_run_screening, (problem, settings)) if settings.sample_starts else build_starts(problem, settings)
         slot = self._take_slot()
         try:
@@ -439,11 +450,12 @@ class Planner:
             outcomes: dict[int, StartOutcome | None] = {}
             errors = []
             while len(outcomes) < len(starts):
+                if not cancelled and should_cancel():
+                    cancelled = True
+                    self._flags[slot] = 1
                 try:
                     index, outcome = done.get(timeout=0.05)
                 except queue.Empty:
-                    if cancel.is_set():
-                        self._flags[slot] = 1
                     continue
                 if isinstance(outcome, BaseException):
                     errors.append(outcome)
@@ -458,7 +470,7 @@ class Planner:
         if errors:
             raise errors[0]
         table = tuple(outcomes[i] for i in sorted(outcomes) if outcomes[i] is not None)
-        return Optimization(problem, settings, table, time.perf_counter() - began, cancel.is_set())
+        return Optimization(problem, settings, table, time.perf_counter() - began, cancelled)
 
     def _take_slot(self) -> int:
         with self._slots_lock:

@@ -10,6 +10,7 @@ arguments:
   base_pose: "[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]"
   target_pose: "[3.5, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0]"
   target_angular_velocity: "[0.0, 0.0, 0.06981317007977318]"
+  operator_noise: "0.002"   # m/s and rad/s, the station's tremor per axis
 processes:
   - name: recorder
     command: [ff, record, -o, $(var bag_dir), --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*|ff_teleop/.*)$"]
@@ -42,7 +43,13 @@ processes:
     package: ff_teleop
     executable: operator_station
     parameters: [$(find-pkg-share ff_teleop)/config/operator_station.yaml]
-    ros_arguments: [-p, "duration:=$(var duration)"]
+    ros_arguments:
+      - -p
+      - "duration:=$(var duration)"
+      - -p
+      - "linear_noise:=$(var operator_noise)"
+      - -p
+      - "angular_noise:=$(var operator_noise)"
     # The approach starts once the recorder hears every topic: DDS discovery here can take seconds.
     wait_for:
       - {process: recorder, line: "subscribed /joint_states "}

@@ -117,6 +117,8 @@ class TeleopNode(Node):
             raise ValueError(f"initial_mode must be one of {sorted(MODES)}, got {params['initial_mode']!r}")
         self.mode = MODES[params["initial_mode"]]
         self.dt = 1.0 / params["publish_rate"]
+        self.last_tick = None
+        self.cycle_time = self.dt
         self.docking = self.target.docking_offset  # docking frame in the target frame, 7-vector
         self.reference = RelativeReference()
         self.reference_valid = False
@@ -224,6 +226,9 @@ class TeleopNode(Node):
     # ------------------------------------------------------------------------------------- cycle
     def on_tick(self) -> None:
         now = self.get_clock().now()
+        # The reference integrates the operator's twist over the time that really elapsed (timers jitter).
+        self.cycle_time = min(self.age(now, self.last_tick), 5.0 * self.dt) if self.last_tick else self.dt
+        self.last_tick = now
         result = self.cycle(now)
         self.last_rates = result.joint_rates
         self.command_pub.publish(float64_multi_array(result.joint_rates))
@@ -272,7 +277,7 @@ class TeleopNode(Node):
             self.q, self.base_pose, desired_pose, desired_twist, self.gain, self.target_pose
         )
         # Anti-windup: the reference moves only as far as the arm could follow the operator this cycle.
-        self.reference.advance(in_frame_axes * result.scale, self.dt)
+        self.reference.advance(in_frame_axes * result.scale, self.cycle_time)
         return result
 
     def coasting(self, now: Time, command_age: float) -> Resolution:

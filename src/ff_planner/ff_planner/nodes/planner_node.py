@@ -1,0 +1,294 @@
+"""planner_node (node ``ff_planner``): the optimal initial configuration of section 5, as a service and an action.
+
+- ``~/optimize_initial_configuration`` (ff_msgs/srv/OptimizeInitialConfiguration)
+- ``~/optimize`` (ff_msgs/action/Optimize): the same goal and result, feedback as each start finishes,
+  cancellable (the running starts stop at their next tracking simulation and the result carries what
+  was found).
+
+Requests are independent: each callback runs in its own executor thread (a MultiThreadedExecutor with
+a reentrant callback group) and hands its starts to one shared pool of worker processes
+(:class:`ff_planner.optimize.Planner`), so two concurrent requests are served together, their starts
+interleaved on the cores, and a cancel request is handled while a goal runs. A malformed request gets
+``success=false`` and the reason; nothing a client sends can stop the node.
+
+The request's empty fields take the node's parameters (config/planner.yaml) and the paper's values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import threading
+
+import numpy as np
+from ff_msgs.action import Optimize
+from ff_msgs.msg import StartResult
+from ff_msgs.srv import OptimizeInitialConfiguration
+from ff_msgs_py.node_tools import Param, declare_parameters
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+
+from ff_planner.optimize import METHODS, Optimization, OptimizerSettings, Planner, StartOutcome
+from ff_planner.problem import PlanningProblem, reference_robot
+
+PARAMS = (
+    Param("robot", "tecsas", "reference robot (arm-only: tecsas)"),
+    Param("workers", 0, "worker processes for the starts (0: one per core)", minimum=0),
+    Param("dt", 0.25, "tracking step of the cost's simulation (s); the node suite runs 0.01", minimum=1e-4),
+    Param("integration_method", "midpoint", "chaser integrator of the cost (rk4 | midpoint | euler)"),
+    Param("tracking_gain", 1.0, "K of eq. (13), 1/s", minimum=0.0),
+    Param("inverse", "pseudo_inverse", "resolver inverse: pseudo_inverse (paper eq. (2)) | damped"),
+    Param("manipulability_gain", 0.5, "k of the manipulability objective (5)", minimum=0.0),
+    Param("joint_limit_gain", 5.0, "k of the joint-limit objective (6)", minimum=0.0),
+    Param("distance_gain", 2.0, "k of the chaser-target distance objective", minimum=0.0),
+    Param("null_space_share", 0.5, "largest fraction of each rate limit the null-space term may use", minimum=0.0),
+    Param("method", "SLSQP", f"optimizer: {' | '.join(METHODS)}"),
+    Param("max_iterations", 8, "optimizer iterations per start", minimum=1),
+    Param("sample_starts", 3, "space-filling starts added to the Figure-4 sets and the user's", minimum=0),
+)
+
+# Request fields that map one-to-one onto PlanningProblem fields, with their expected sizes.
+_VECTOR_FIELDS = {
+    "docking_position": 3,
+    "target_orientation": 4,
+    "spin_axis": 3,
+    "relative_orientation": 4,
+    "joint_lower": 7,
+    "joint_upper": 7,
+}
+_SCALAR_FIELDS = (
+    "spin_rate",
+    "radius",
+    "docking_height",
+    "max_joint_rate",
+    "min_distance",
+    "min_manipulability",
+    "dt",
+    "max_arc_deg",
+    "tracking_gain",
+)
+_EXECUTOR_THREADS = 8
+"""Callbacks mostly wait on the worker pool, so more threads than cores: concurrent requests and a
+cancel during a goal each need one."""
+
+
+def _optional_vector(request, name: str, size: int) -> tuple[float, ...] | None:
+    values = list(getattr(request, name))
+    if not values:
+        return None
+    if len(values) != size:
+        raise ValueError(f"{name} must have {size} entries (or none for the default), got {len(values)}")
+    return tuple(float(v) for v in values)
+
+
+def problem_and_settings(request, base_problem: PlanningProblem, base_settings: OptimizerSettings):
+    """(PlanningProblem, OptimizerSettings) of a request or goal: empty fields keep the node's values.
+
+    ValueError with the reason for anything malformed (the dataclasses validate the rest)."""
+    changes = {}
+    for name, size in _VECTOR_FIELDS.items():
+        value = _optional_vector(request, name, size)
+        if value is not None:
+            changes[name] = value
+    for name in _SCALAR_FIELDS:
+        value = _optional_vector(request, name, 1)
+        if value is not None:
+            changes[name] = value[0]
+    problem = base_problem.replace(**changes)
+    guesses = list(request.initial_guesses)
+    if len(guesses) % 7:
+        raise ValueError(f"initial_guesses must hold k x 7 joint values, got {len(guesses)}")
+    samples = list(request.sample_starts)
+    if len(samples) > 1:
+        raise ValueError(f"sample_starts takes one value (or none for the default), got {len(samples)}")
+    settings = dataclasses.replace(
+        base_settings,
+        initial_guesses=tuple(tuple(guesses[i : i + 7]) for i in range(0, len(guesses), 7)),
+        figure4_sets=not request.skip_figure4_sets,
+        sample_starts=int(samples[0]) if samples else base_settings.sample_starts,
+        seed=int(request.seed),
+        method=request.method or base_settings.method,
+        max_iterations=int(request.max_iterations) or base_settings.max_iterations,
+    )
+    for k, guess in enumerate(settings.initial_guesses):
+        problem.check_configuration(f"initial guess {k + 1}", guess)
+    if not (settings.figure4_sets or settings.initial_guesses or settings.sample_starts):
+        raise ValueError("no starts: enable the Figure-4 sets, give initial guesses or ask for samples")
+    return problem, settings
+
+
+def start_row(outcome: StartOutcome) -> StartResult:
+    return StartResult(
+        origin=outcome.origin,
+        initial_joint_positions=outcome.initial_q.tolist(),
+        initial_arc_deg=float(outcome.initial_arc_deg),
+        joint_positions=outcome.q.tolist(),
+        arc_deg=float(outcome.arc_deg),
+        stop_reason=outcome.result.stop_reason.value,
+        stop_time=float(outcome.result.stop_time),
+        evaluations=int(outcome.evaluations),
+        iterations=int(outcome.iterations),
+        compute_time=float(outcome.compute_time),
+        message=outcome.message,
+    )
+
+
+def problem_json(problem: PlanningProblem, settings: OptimizerSettings) -> str:
+    """The problem as solved, every default filled in (rebuild it with PlanningProblem(**d["problem"]))."""
+    return json.dumps({"problem": dataclasses.asdict(problem), "settings": dataclasses.asdict(settings)})
+
+
+def fill_result(result, answer: Optimization):
+    """Fill a service response or an action result (same fields) from an optimisation."""
+    problem = answer.problem
+    result.problem = problem_json(problem, answer.settings)
+    result.joint_names = list(reference_robot(problem.robot).joint_names)
+    result.starts = [start_row(outcome) for outcome in answer.starts]
+    result.evaluations = int(answer.evaluations)
+    result.compute_time = float(answer.compute_time)
+    result.target_pose = problem.target_pose().tolist()
+    result.target_angular_velocity = problem.target_angular_velocity().tolist()
+    if not answer.starts:
+        result.success, result.message = False, "cancelled before any start finished"
+        return result
+    best = answer.best
+    result.joint_positions = best.q.tolist()
+    result.base_pose = answer.base_pose.tolist()
+    result.arc_deg = float(best.arc_deg)
+    result.stop_reason = best.result.stop_reason.value
+    result.stop_time = float(best.result.stop_time)
+    result.success = True
+    done = f"{len(answer.starts)} start(s)" + (" (cancelled)" if answer.cancelled else "")
+    result.message = f"best arc {best.arc_deg:.1f} deg from {best.origin} ({done}, {answer.compute_time:.1f} s)"
+    return result
+
+
+class PlannerNode(Node):
+    default_name = "ff_planner"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.default_name, **kwargs)
+        self.params = params = declare_parameters(self, PARAMS)
+        self.base_problem = PlanningProblem(
+            robot=params["robot"],
+            dt=params["dt"],
+            integration_method=params["integration_method"],
+            tracking_gain=params["tracking_gain"],
+            inverse=params["inverse"],
+            manipulability_gain=params["manipulability_gain"],
+            joint_limit_gain=params["joint_limit_gain"],
+            distance_gain=params["distance_gain"],
+            null_space_share=params["null_space_share"],
+        )
+        self.base_settings = OptimizerSettings(
+            method=params["method"], max_iterations=params["max_iterations"], sample_starts=params["sample_starts"]
+        )
+        self.planner = Planner(params["workers"] or None)
+        self.stopping = threading.Event()
+        group = ReentrantCallbackGroup()
+        self.create_service(
+            OptimizeInitialConfiguration,
+            "~/optimize_initial_configuration",
+            self.on_request,
+            callback_group=group,
+        )
+        self.action_server = ActionServer(
+            self,
+            Optimize,
+            "~/optimize",
+            execute_callback=self.on_goal,
+            goal_callback=lambda _goal: GoalResponse.ACCEPT,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=group,
+        )
+        self.get_logger().info(
+            f"ready: {self.planner.workers} worker processes, dt {params['dt']} s, {params['method']}"
+        )
+
+    def solve(self, request, result, should_cancel, on_start_done=None):
+        """Validate, optimise, fill ``result``; False if the request was refused."""
+        try:
+            problem, settings = problem_and_settings(request, self.base_problem, self.base_settings)
+        except ValueError as error:
+            result.success, result.message = False, f"invalid request: {error}"
+            self.get_logger().warning(result.message)
+            return False
+        try:
+            answer = self.planner.optimize(
+                problem, settings, on_start_done, lambda: should_cancel() or self.stopping.is_set()
+            )
+        except Exception as error:  # a bug must cost one request, not the node
+            result.success, result.message = False, f"optimisation failed: {type(error).__name__}: {error}"
+            self.get_logger().error(result.message)
+            return False
+        fill_result(result, answer)
+        self.get_logger().info(result.message)
+        return True
+
+    def on_request(self, request, response):
+        self.solve(request, response, lambda: False)
+        return response
+
+    def on_goal(self, goal_handle):
+        result = Optimize.Result()
+        best = {"arc": -math.inf, "evaluations": 0}
+
+        def feedback(outcome: StartOutcome, finished: int, total: int) -> None:
+            best["arc"] = max(best["arc"], outcome.arc_deg)
+            best["evaluations"] += outcome.evaluations
+            goal_handle.publish_feedback(
+                Optimize.Feedback(
+                    finished_starts=finished,
+                    total_starts=total,
+                    best_arc_deg=float(best["arc"]),
+                    evaluations=best["evaluations"],
+                    last_start=start_row(outcome),
+                )
+            )
+
+        solved = self.solve(goal_handle.request, result, lambda: goal_handle.is_cancel_requested, feedback)
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif solved:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def destroy_node(self):
+        self.stopping.set()  # running optimisations return at their next evaluation
+        self.action_server.destroy()
+        self.planner.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> None:
+    """As ff_msgs_py.node_tools.run_node, with a multi-threaded executor (run_node's is single-threaded)."""
+    import signal
+
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = PlannerNode()
+    except ValueError as error:
+        rclpy.logging.get_logger(PlannerNode.default_name).fatal(str(error))
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
+    executor = MultiThreadedExecutor(num_threads=_EXECUTOR_THREADS)
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        node.stopping.set()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()

@@ -26,7 +26,7 @@ from ff_planner.cost import TrackingCost
 from ff_planner.optimize import OptimizerSettings, Planner, negative_arc
 from ff_planner.problem import FIGURE_4_ARCS_DEG, PlanningProblem
 
-NODE_DEFAULTS = {"dt": 0.25, "integration_method": "midpoint"}  # config/planner.yaml
+NODE_DEFAULTS = {"dt": 0.5, "integration_method": "midpoint"}  # config/planner.yaml
 DE_POPULATION = 8  # x 7 parameters = 56 per generation
 DE_GENERATIONS = 14
 
@@ -56,6 +56,8 @@ def run() -> list[dict]:
         rows.append(_row("SLSQP, 5 Figure-4 starts", slsqp, os.getloadavg()[0]))
         cobyqa = planner.optimize(problem, OptimizerSettings(sample_starts=0, method="COBYQA"))
         rows.append(_row("COBYQA, same starts and budget", cobyqa, os.getloadavg()[0]))
+        default = planner.optimize(problem, OptimizerSettings(sample_starts=3))
+        rows.append(_row("SLSQP, node default (5 Figure-4 + 3 screened samples)", default, os.getloadavg()[0]))
         cost = TrackingCost(problem)
         began = time.perf_counter()
         search = differential_evolution(
@@ -77,16 +79,18 @@ def run() -> list[dict]:
             "wall (s)": time.perf_counter() - began,
             "evaluations": search.nfev,
             "best (deg)": best_de,
-            "ratio": slsqp.best.arc_deg / best_de if best_de > 0 else float("nan"),
+            "ratio": f"5 starts {slsqp.best.arc_deg / best_de:.3f}, default {default.best.arc_deg / best_de:.3f}",
             "load": os.getloadavg()[0],
         })
-    fine = TrackingCost(problem.replace(dt=0.01, integration_method="rk4")).evaluate(slsqp.best.q)
-    rows.append({
-        "run": "best start at dt = 0.01 s (node suite)",
-        "best (deg)": fine.arc_deg,
-        "stops": fine.stop_reason.value,
-        "ratio": slsqp.best.arc_deg / fine.arc_deg,
-    })
+    node_suite = TrackingCost(problem.replace(dt=0.01, integration_method="rk4"))
+    for name, answer in (("5 starts", slsqp), ("default", default)):
+        fine = node_suite.evaluate(answer.best.q)
+        rows.append({
+            "run": f"best of {name} re-tracked at dt = 0.01 s (node suite)",
+            "best (deg)": fine.arc_deg,
+            "stops": fine.stop_reason.value,
+            "ratio": f"predicted - this: {answer.best.arc_deg - fine.arc_deg:+.2f} deg",
+        })
     rows.append({"run": "paper, Figure 4", "wall (s)": 60.0,
                  "arcs (deg)": " ".join(f"{a:.0f}" for a in FIGURE_4_ARCS_DEG), "best (deg)": max(FIGURE_4_ARCS_DEG)})
     return rows

@@ -142,7 +142,7 @@ def test_bad_base_pose_is_logged_and_yields_nothing(bench, kinematics_process, c
     kinematics_process.wait_for_line(f"base_pose rejected: .*{reason}", after=mark)
     mark = kinematics_process.mark()
     joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=200))
-    kinematics_process.wait_for_line("joint_states ignored: no valid base_pose", after=mark)
+    kinematics_process.wait_for_line(r"joint_states ignored \(stamp 200\.0+\): no valid base_pose", after=mark)
     pose_pub.publish(pose_message(good_pose))
 
     def answered():

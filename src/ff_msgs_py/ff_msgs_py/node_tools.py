@@ -79,7 +79,11 @@ REJECTION_LOG_PARAM = Param(
 
 
 class ReasonLog:
-    """Logs each distinct rejection reason at most once per ``period`` seconds (bad input can arrive at 1 kHz)."""
+    """Logs each kind of rejection at most once per ``period`` seconds (bad input can arrive at 1 kHz).
+
+    The kind is the reason itself unless ``kind`` is given: a reason naming the rejected message
+    (its stamp, its values) then still shares one throttle with the others of its kind.
+    """
 
     def __init__(self, log: Callable[[str], None], period: float = 1.0):
         self._log = log
@@ -87,11 +91,12 @@ class ReasonLog:
         self._last: dict[str, float] = {}
         self.rejected = 0
 
-    def __call__(self, reason: str) -> None:
+    def __call__(self, reason: str, kind: str | None = None) -> None:
         self.rejected += 1
         now = time.monotonic()
-        if now - self._last.get(reason, -float("inf")) >= self._period:
-            self._last[reason] = now
+        kind = reason if kind is None else kind
+        if now - self._last.get(kind, -float("inf")) >= self._period:
+            self._last[kind] = now
             self._log(reason)
 
 

@@ -24,3 +24,4 @@ float64 position_error             # m, tracking error of the ee origin (trackin
 float64 orientation_error          # rad, tracking orientation error angle (tracking mode)
 float64 singular_region_distance   # m, from the n-th joint axis point to the nearest singular region (inf: unknown)
 string[] locked_joints             # joints held at their position margin this cycle
+builtin_interfaces/Time command_stamp  # header stamp of the operator command this cycle used (receive time if unstamped; 0: none)

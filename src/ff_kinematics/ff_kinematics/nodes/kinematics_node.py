@@ -95,7 +95,11 @@ class KinematicsNode(Node):
             return
         base_pose = self.base_pose_for(stamp_ns(message.header.stamp))
         if base_pose is None:
-            self.reject("joint_states ignored: no valid base_pose received yet")
+            stamp = message.header.stamp
+            self.reject(
+                f"joint_states ignored (stamp {stamp.sec}.{stamp.nanosec:09d}): no valid base_pose received yet",
+                kind="joint_states ignored",
+            )
             return
         jacobian = self.robot.generalized_jacobian(q, base_pose, point=self.point)
         singular_values = np.linalg.svd(jacobian, compute_uv=False)

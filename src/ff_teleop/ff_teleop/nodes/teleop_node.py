@@ -129,6 +129,7 @@ class TeleopNode(Node):
         self.command = None  # (twist in world axes, or None if the last command was invalid)
         self.command_frame = "world"
         self.command_time = None
+        self.command_stamp = None
         self.command_problem = ""
         self.stale_since = None
         self.rates_at_stale = np.zeros(self.robot.n)
@@ -152,13 +153,14 @@ class TeleopNode(Node):
 
     # ------------------------------------------------------------------------------------ inputs
     def on_twist_stamped(self, message: TwistStamped) -> None:
-        self.accept_command(message.twist, message.header.frame_id)
+        self.accept_command(message.twist, message.header.frame_id, message.header.stamp)
 
     def on_twist_unstamped(self, message: Twist) -> None:
         self.accept_command(message, self.params["unstamped_frame"])
 
-    def accept_command(self, twist: Twist, frame: str) -> None:
+    def accept_command(self, twist: Twist, frame: str, stamp=None) -> None:
         self.command_time = self.get_clock().now()
+        self.command_stamp = stamp if stamp is not None else self.command_time.to_msg()
         try:
             if frame not in ("world", "ee", self.params["world_frame"]):
                 raise ValueError(f"unknown frame {frame!r}: give world or ee")
@@ -314,6 +316,8 @@ class TeleopNode(Node):
             singular_region_distance=math.inf,
             locked_joints=list(result.locked_joints),
         )
+        if self.command_stamp is not None:
+            status.command_stamp = self.command_stamp
         status.header.stamp = now.to_msg()
         self.status_pub.publish(status)
 

@@ -1,0 +1,106 @@
+"""ff_teleop across processes: Twist received -> joint command published, at 100 Hz and 500 Hz input.
+
+A separate process runs ff_teleop (jog mode) fed with joint states and a base pose by this process,
+which also publishes stamped twists at the input rate. Each cycle's ~/status carries the stamp of the
+command it used and is published right after that cycle's joint command, so its arrival minus that
+stamp is the latency of a twist through the node. ff_teleop commands at its fixed 100 Hz: at a higher
+input rate most twists are superseded by a newer one before the next cycle, by design; they are counted.
+"""
+
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "test"))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+SECONDS = 5.0
+Q = [0.392, -0.475, -0.45, 1.43, -1.133, 0.497, -1.728]
+
+
+def measure(node, publishers, statuses, rate: float) -> dict:
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from sensor_msgs.msg import JointState
+
+    from ff_msgs_py.convert import array_to_pose, array_to_twist
+
+    joint_pub, pose_pub, twist_pub = publishers
+    statuses.clear()
+    sent = set()
+    pose = PoseStamped(pose=array_to_pose([0, 0, 0, 0, 0, 0, 1.0]))
+    pose.header.frame_id = "world"
+    period, next_send, next_state = 1.0 / rate, time.perf_counter(), time.perf_counter()
+    end = time.perf_counter() + SECONDS
+    while time.perf_counter() < end:
+        now = time.perf_counter()
+        if now >= next_state:  # the arm's state at 100 Hz, as ff_sim gives it
+            joint_pub.publish(JointState(name=[f"joint{i}" for i in range(1, 8)], position=Q))
+            pose_pub.publish(pose)
+            next_state += 0.01
+        if now >= next_send:
+            message = TwistStamped(twist=array_to_twist([0.005, 0, 0, 0, 0, 0]))
+            message.header.frame_id = "world"
+            message.header.stamp = node.get_clock().now().to_msg()
+            sent.add((message.header.stamp.sec, message.header.stamp.nanosec))
+            twist_pub.publish(message)
+            next_send += period
+        rclpy.spin_once(node, timeout_sec=max(0.0, min(next_send, next_state) - time.perf_counter()))
+    used = {}
+    for received_ns, status in statuses:
+        stamp = (status.command_stamp.sec, status.command_stamp.nanosec)
+        if stamp in sent and stamp not in used:
+            used[stamp] = (received_ns - (stamp[0] * 10**9 + stamp[1])) * 1e-6
+    latencies = np.array(list(used.values()))
+    return {
+        "input rate (Hz)": rate,
+        "twists sent": len(sent),
+        "used by a cycle": len(used),
+        "superseded": len(sent) - len(used),
+        "cycles": len(statuses),
+        "p50 (ms)": float(np.percentile(latencies, 50)),
+        "p99 (ms)": float(np.percentile(latencies, 99)),
+        "max (ms)": float(latencies.max()),
+    }
+
+
+def run() -> list[dict]:
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
+    from sensor_msgs.msg import JointState
+
+    from ff_msgs.msg import TeleopStatus
+
+    process = NodeProcess.ros_node("ff_teleop", "teleop_node")
+    rclpy.init()
+    try:
+        process.wait_for_line("teleop ready")
+        node = rclpy.create_node("bench_teleop_node")
+        statuses = []
+        node.create_subscription(
+            TeleopStatus, "/ff_teleop/status", lambda m: statuses.append((node.get_clock().now().nanoseconds, m)), 1000
+        )
+        publishers = (
+            node.create_publisher(JointState, "joint_states", 10),
+            node.create_publisher(PoseStamped, "base_pose", 10),
+            node.create_publisher(TwistStamped, "/ff_teleop/twist_cmds", 1000),
+        )
+        for publisher in publishers:
+            wait_for_subscribers(node, publisher)
+        wait_for_publishers(node, "/ff_teleop/status")
+        rows = [measure(node, publishers, statuses, rate) for rate in (100.0, 500.0)]
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        process.stop()
+    return rows
+
+
+if __name__ == "__main__":
+    from run_all import format_table
+
+    print(format_table(run()))

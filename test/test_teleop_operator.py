@@ -37,7 +37,7 @@ def test_follow_adds_the_docking_points_velocity_and_approach_does_not():
     follow = OperatorModel(quiet(behaviour="follow", reaction_delay=0.0, gain=0.5, max_speed=1.0, max_angular_speed=1.0))
     approach = OperatorModel(quiet(behaviour="approach", reaction_delay=0.0, gain=0.5, max_speed=1.0))
     target = pose(y=0.01)
-    np.testing.assert_allclose(follow.command(0.0, IDENTITY, target, docking_twist), [0.01, 0.005, 0, 0, 0, 0.01])
+    np.testing.assert_allclose(follow.command(0.0, IDENTITY, target, docking_twist), [0.01, 0.005, 0, 0, 0, 0.02])
     np.testing.assert_allclose(approach.command(0.0, IDENTITY, target, docking_twist), [0, 0.005, 0, 0, 0, 0])
 
 

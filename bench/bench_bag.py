@@ -22,14 +22,15 @@ import time
 from pathlib import Path
 
 import rclpy
-from ff_msgs_py.bag.reader import BagReader
-from ff_msgs_py.bag.recover import recover
-from ff_msgs_py.bag.schema import type_description_hash
-from ff_msgs_py.bag.writer import BagWriter, storage_options
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+
+from ff_msgs_py.bag.reader import BagReader
+from ff_msgs_py.bag.recover import recover
+from ff_msgs_py.bag.schema import type_description_hash
+from ff_msgs_py.bag.writer import BagWriter, storage_options
 
 RATES_HZ = (100, 1000, 5000, 10000, 20000)
 EXECUTORS = ("single", "events")

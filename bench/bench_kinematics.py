@@ -13,10 +13,10 @@ import timeit
 
 import numpy as np
 import pinocchio as pin
-from ff_kinematics.conventions import se3_to_pose
 from scipy.linalg.lapack import dgesv, dpotrf
 
 import ff_kinematics as ff
+from ff_kinematics.conventions import se3_to_pose
 
 REPEATS = 9
 STATES = 16

@@ -52,13 +52,13 @@ def measure(node, joint_pub, received, robot, rate: float) -> dict:
 
 def run() -> list[dict]:
     import rclpy
-    from ff_msgs.msg import Jacobian
-    from ff_msgs_py.convert import array_to_pose
     from geometry_msgs.msg import PoseStamped
-    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
     from sensor_msgs.msg import JointState
 
     from ff_kinematics import FreeFloatingRobot
+    from ff_msgs.msg import Jacobian
+    from ff_msgs_py.convert import array_to_pose
+    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
 
     robot = FreeFloatingRobot.reference("tecsas")
     process = NodeProcess.ros_node("ff_kinematics", "kinematics_node")

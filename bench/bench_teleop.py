@@ -23,10 +23,10 @@ import contextlib
 import math
 import time
 
-import ff_teleop.resolver
 import numpy as np
 import pinocchio as pin
 
+import ff_teleop.resolver
 from ff_kinematics import (
     FreeFloatingRobot,
     TargetSatellite,

@@ -70,10 +70,10 @@ def measure(node, publishers, statuses, rate: float) -> dict:
 def run() -> list[dict]:
     import rclpy
     from geometry_msgs.msg import PoseStamped, TwistStamped
-    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
     from sensor_msgs.msg import JointState
 
     from ff_msgs.msg import TeleopStatus
+    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
 
     process = NodeProcess.ros_node("ff_teleop", "teleop_node")
     rclpy.init()
@@ -82,7 +82,10 @@ def run() -> list[dict]:
         node = rclpy.create_node("bench_teleop_node")
         statuses = []
         node.create_subscription(
-            TeleopStatus, "/ff_teleop/status", lambda m: statuses.append((node.get_clock().now().nanoseconds, m)), 1000
+            TeleopStatus,
+            "/ff_teleop/status",
+            lambda m: statuses.append((node.get_clock().now().nanoseconds, m)),
+            1000,
         )
         publishers = (
             node.create_publisher(JointState, "joint_states", 10),

@@ -9,6 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosidl_parser.definition import Message
+from rosidl_parser.parser import parse_idl_string
+
 from ff_msgs_py.bag.info import format_info
 from ff_msgs_py.bag.metadata import BagMetadata
 from ff_msgs_py.bag.qos import (
@@ -29,15 +39,6 @@ from ff_msgs_py.bag.schema import DELIMITER_RULE, interface_file, message_defini
 from ff_msgs_py.bag.topics import TopicSelection, parse_remaps
 from ff_msgs_py.bag.writer import BagWriter, StorageOptions, storage_options
 from ff_msgs_py.bag.yaml_style import dump
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from mcap.reader import make_reader
-from rosbags.highlevel import AnyReader
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosidl_parser.definition import Message
-from rosidl_parser.parser import parse_idl_string
 from test_bag_support import SUITE_TYPES, TOOL
 
 JOINT_STATE = "sensor_msgs/msg/JointState"

@@ -10,8 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ff_msgs_py.bag.reader import BagReader
-from ff_msgs_py.messages import message_class
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Duration
@@ -19,6 +17,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64, String
+
+from ff_msgs_py.bag.reader import BagReader
+from ff_msgs_py.messages import message_class
 from test_bag_support import (
     SUITE_TYPES,
     TOOL,

@@ -16,10 +16,10 @@ import threading
 import numpy as np
 import pinocchio as pin
 import pytest
-from ff_kinematics.conventions import se3_to_pose, skew
 
 import ff_kinematics
 from ff_kinematics import FreeFloatingRobot, reference_urdf
+from ff_kinematics.conventions import se3_to_pose, skew
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 ROBOTS = ("tecsas", "tecsas_rw")

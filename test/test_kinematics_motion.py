@@ -7,10 +7,10 @@ integrated states, not from the constraint solve the integrator uses.
 import numpy as np
 import pinocchio as pin
 import pytest
-from ff_kinematics.conventions import se3_to_pose
 from scipy.integrate import solve_ivp
 
 from ff_kinematics import FreeFloatingRobot, TargetSatellite, TumblingTarget, integrate
+from ff_kinematics.conventions import se3_to_pose
 
 ROBOTS = ("tecsas", "tecsas_rw")
 DEG = np.pi / 180.0

@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 import rclpy
-from ff_msgs.msg import Jacobian
-from ff_msgs_py.convert import array_to_pose, msg_to_jacobian
 from geometry_msgs.msg import PoseStamped
-from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from ff_kinematics import FreeFloatingRobot
+from ff_msgs.msg import Jacobian
+from ff_msgs_py.convert import array_to_pose, msg_to_jacobian
+from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
 JACOBIAN_TOPIC = "/ff_kinematics/generalized_jacobian"
@@ -142,7 +142,9 @@ def test_bad_base_pose_is_logged_and_yields_nothing(bench, kinematics_process, c
     kinematics_process.wait_for_line(f"base_pose rejected: .*{reason}", after=mark)
     mark = kinematics_process.mark()
     joint_pub.publish(joint_message(ROBOT.joint_names, q, sec=200))
-    kinematics_process.wait_for_line(r"joint_states ignored \(stamp 200\.0+\): no valid base_pose", after=mark)
+    kinematics_process.wait_for_line(
+        r"joint_states ignored \(stamp 200\.0+\): no valid base_pose", after=mark
+    )
     pose_pub.publish(pose_message(good_pose))
 
     def answered():

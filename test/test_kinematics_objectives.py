@@ -4,7 +4,6 @@ every gradient against central finite differences (the library's gradients are a
 import numpy as np
 import pinocchio as pin
 import pytest
-from ff_kinematics.conventions import se3_to_pose
 
 from ff_kinematics import (
     FreeFloatingRobot,
@@ -21,6 +20,7 @@ from ff_kinematics import (
     satellite_distance_gradient,
     smallest_singular_value_gradient,
 )
+from ff_kinematics.conventions import se3_to_pose
 
 ROBOTS = ("tecsas", "tecsas_rw")
 

@@ -8,7 +8,6 @@ Changing another link breaks the singularity, so the check can fail. The grasped
 import numpy as np
 import pinocchio as pin
 import pytest
-from ff_kinematics.conventions import se3_to_pose
 
 from ff_kinematics import (
     RANK_RTOL,
@@ -18,6 +17,7 @@ from ff_kinematics import (
     jacobian_rank,
     last_link_rank_invariance,
 )
+from ff_kinematics.conventions import se3_to_pose
 
 ROBOTS = ("tecsas", "tecsas_rw")
 BASE_POSE = se3_to_pose(pin.exp6(np.array([0.3, -0.2, 0.1, 0.2, 0.5, -0.4])))

@@ -5,6 +5,7 @@ import sys
 import textwrap
 
 import pytest
+
 from ff_msgs_py.launch import LaunchError, load_description
 from ros_helpers import NodeProcess
 

@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 import rclpy
-from ff_msgs.srv import ResetSimulation
-from ff_msgs_py.convert import float64_multi_array, pose_to_array, twist_to_array
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ff_kinematics import FreeFloatingRobot
+from ff_msgs.srv import ResetSimulation
+from ff_msgs_py.convert import float64_multi_array, pose_to_array, twist_to_array
+from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
 RATE = 100.0
@@ -108,7 +108,9 @@ def test_commanded_motion_keeps_momentum_zero_and_com_fixed(sim):
     # Joint positions advance by command * dt per step, dt the difference of the stamps.
     positions = np.array([j.position for j, _, _ in moving])
     nanoseconds = np.array([j.header.stamp.sec * 10**9 + j.header.stamp.nanosec for j, _, _ in moving])
-    np.testing.assert_allclose(np.diff(positions, axis=0), np.outer(np.diff(nanoseconds) * 1e-9, command), atol=1e-12)
+    np.testing.assert_allclose(
+        np.diff(positions, axis=0), np.outer(np.diff(nanoseconds) * 1e-9, command), atol=1e-12
+    )
     assert count == len(moving)
 
 
@@ -119,7 +121,9 @@ def test_target_spins_at_its_rate_about_its_axis(sim):
     spin_until(node, lambda: len(samples["target_pose"]) >= 101, what="101 target poses")
     first, last = samples["target_pose"][0], samples["target_pose"][100]
     angle = quaternion_angle(pose_to_array(first)[3:], pose_to_array(last)[3:])
-    elapsed = (last.header.stamp.sec - first.header.stamp.sec) + (last.header.stamp.nanosec - first.header.stamp.nanosec) * 1e-9
+    elapsed = (last.header.stamp.sec - first.header.stamp.sec) + (
+        last.header.stamp.nanosec - first.header.stamp.nanosec
+    ) * 1e-9
     assert angle == pytest.approx(TARGET_SPIN * elapsed, rel=1e-6)
     omega = twist_to_array(samples["target_twist"][-1])[3:]
     assert np.linalg.norm(omega) == pytest.approx(TARGET_SPIN, rel=1e-9)

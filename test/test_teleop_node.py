@@ -1,6 +1,7 @@
 """ff_teleop across processes: commands reach ff_sim as the commanded twist; every safety rule gives its
 status and zero motion; tracking mode follows the docking point of the spinning target."""
 
+import itertools
 import math
 
 import numpy as np
@@ -8,7 +9,6 @@ import pinocchio as pin
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
@@ -17,6 +17,7 @@ from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_msgs.msg import TeleopStatus
 from ff_msgs.srv import ResetSimulation, SetTeleopMode
 from ff_msgs_py.convert import array_to_pose, array_to_twist, joint_state_to_arrays, pose_to_array
+from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
 SATELLITE = TargetSatellite.reference()
@@ -44,7 +45,10 @@ class Harness:
         self.target_poses: dict[tuple[int, int], np.ndarray] = {}
         node.create_subscription(TeleopStatus, "/ff_teleop/status", self.statuses.append, 100)
         node.create_subscription(
-            Float64MultiArray, "joint_velocity_commands", lambda m: self.commands.append(np.array(m.data)), 100
+            Float64MultiArray,
+            "joint_velocity_commands",
+            lambda m: self.commands.append(np.array(m.data)),
+            100,
         )
         node.create_subscription(JointState, "joint_states", self.on_joint_state, 100)
         node.create_subscription(PoseStamped, "base_pose", self.on_pose(self.base_poses), 100)
@@ -140,7 +144,7 @@ def measured_ee_twists(harness):
     consecutive steps (world axes), and the ee orientation at the start of each step."""
     steps = [(stamp, q) for stamp, q, _ in harness.states if stamp in harness.base_poses]
     twists, rotations = [], []
-    for (stamp_a, q_a), (stamp_b, q_b) in zip(steps, steps[1:], strict=False):
+    for (stamp_a, q_a), (stamp_b, q_b) in itertools.pairwise(steps):
         dt = (stamp_b[0] - stamp_a[0]) + (stamp_b[1] - stamp_a[1]) * 1e-9
         a = pin.XYZQUATToSE3(ROBOT.ee_pose(q_a, harness.base_poses[stamp_a]))
         b = pin.XYZQUATToSE3(ROBOT.ee_pose(q_b, harness.base_poses[stamp_b]))
@@ -160,7 +164,9 @@ def test_jog_twist_is_what_the_simulated_end_effector_does(suite, frame):
     assert all(s.code == TeleopStatus.NO_WARNING for s in statuses), {s.text for s in statuses}
     twists, rotations = measured_ee_twists(harness)
     if frame == "ee":  # each measured twist in the ee axes of its own step (the ee turns meanwhile)
-        twists = np.array([np.concatenate((r.T @ t[:3], r.T @ t[3:])) for t, r in zip(twists, rotations, strict=True)])
+        twists = np.array(
+            [np.concatenate((r.T @ t[:3], r.T @ t[3:])) for t, r in zip(twists, rotations, strict=True)]
+        )
     error = np.linalg.norm(twists[-80:] - command, axis=1) / np.linalg.norm(command)  # past the start-up
     assert np.median(error) < 0.01, f"median relative twist error {np.median(error):.4f}"
 
@@ -176,7 +182,7 @@ def test_stale_command_brings_the_arm_smoothly_to_rest(suite):
     assert TeleopStatus.COMMAND_STALE in codes
     # Each cycle publishes its command, then its status: from the first stale cycle on, the ramp.
     peaks = [np.abs(c).max() for c in harness.commands[codes.index(TeleopStatus.COMMAND_STALE) :]]
-    assert all(b <= a + 1e-12 for a, b in zip(peaks, peaks[1:], strict=False)), "rates must only decrease"
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(peaks)), "rates must only decrease"
     assert max(b - a for a, b in zip(peaks[1:], peaks, strict=False)) < 0.5 * moving, "no jump to zero"
     assert np.all(harness.commands[-1] == 0.0) and codes[-1] == TeleopStatus.COMMAND_STALE
     joint_rates = [qdot for _, _, qdot in harness.states[-10:]]
@@ -269,7 +275,9 @@ def test_stale_joint_states_halt_the_arm(suite, teleop_without_sim):
     node = harness.node
     statuses, commands = [], []
     node.create_subscription(TeleopStatus, "/lonely/ff_teleop/status", statuses.append, 100)
-    node.create_subscription(Float64MultiArray, "/lonely/joint_velocity_commands", lambda m: commands.append(np.array(m.data)), 100)
+    node.create_subscription(
+        Float64MultiArray, "/lonely/joint_velocity_commands", lambda m: commands.append(np.array(m.data)), 100
+    )
     joint_pub = node.create_publisher(JointState, "/lonely/joint_states", 10)
     pose_pub = node.create_publisher(PoseStamped, "/lonely/base_pose", 10)
     twist_pub = node.create_publisher(TwistStamped, "/lonely/ff_teleop/twist_cmds", 10)

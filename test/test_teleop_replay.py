@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import NodeProcess, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ff_msgs_py.messages import decoded_messages
+from ros_helpers import NodeProcess, spin_until
 
 SESSION = Path(__file__).resolve().parents[1] / "bags" / "reference" / "teleop_session"
 INPUTS = ["/joint_states", "/base_pose", "/target_pose", "/target_twist", "/ff_teleop/twist_cmds"]
@@ -61,7 +61,10 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
     reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(JointState, "/joint_states", on_joint_state, reliable)
     node.create_subscription(
-        Float64MultiArray, "/joint_velocity_commands", lambda m: replayed.append((now(), np.array(m.data))), reliable
+        Float64MultiArray,
+        "/joint_velocity_commands",
+        lambda m: replayed.append((now(), np.array(m.data))),
+        reliable,
     )
     player = NodeProcess.ff("play", str(SESSION), "--topics", *INPUTS, "--wait-for-subscribers")
     try:
@@ -83,5 +86,7 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
             errors.append(np.abs(command_values[window] - command).max(axis=1).min())
     errors = np.array(errors)
     assert len(errors) > 0.8 * len(commands)
-    assert np.percentile(errors, 95) < PERCENTILE_95_TOLERANCE, f"95th percentile {np.percentile(errors, 95):.2e}"
+    assert np.percentile(errors, 95) < PERCENTILE_95_TOLERANCE, (
+        f"95th percentile {np.percentile(errors, 95):.2e}"
+    )
     assert np.median(errors) < MEDIAN_TOLERANCE, f"median {np.median(errors):.2e} rad/s"

@@ -110,6 +110,7 @@ def plot(series: MomentumSeries, path: pathlib.Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from ament_index_python.packages import get_package_share_directory
+
     from ff_msgs_py.launch import Launcher, load_description
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -11,10 +11,11 @@ can log it and publish nothing.
 from collections.abc import Sequence
 
 import numpy as np
-from ff_msgs.msg import Jacobian
 from geometry_msgs.msg import Pose, PoseStamped, Twist, TwistStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ff_msgs.msg import Jacobian
 
 
 def _finite(name: str, values: np.ndarray) -> np.ndarray:

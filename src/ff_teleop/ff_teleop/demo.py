@@ -42,7 +42,9 @@ LIMITING = (
 def tool_in_target(satellite: TargetSatellite, standoff: float) -> pin.SE3:
     """The end-effector relative to the target: on the docking frame's outward axis at ``standoff``,
     its z axis pointing into the target (rotated by pi about the docking x axis)."""
-    return satellite.docking_placement * pin.SE3(pin.exp3(np.array([math.pi, 0.0, 0.0])), np.array([0, 0, standoff]))
+    return satellite.docking_placement * pin.SE3(
+        pin.exp3(np.array([math.pi, 0.0, 0.0])), np.array([0, 0, standoff])
+    )
 
 
 def start_state(robot, satellite, q0, base_pose, standoff: float, spin_rate: float = SPIN_RATE):
@@ -83,7 +85,8 @@ class RunSeries:
             "stopped because": self.text[stop] if limited.any() else "did not stop (run ended)",
             "position error RMS (mm)": 1e3 * float(np.sqrt(np.mean(self.position_error[window] ** 2))),
             "position error max (mm)": 1e3 * float(self.position_error[window].max()),
-            "orientation error RMS (mrad)": 1e3 * float(np.sqrt(np.mean(self.orientation_error[window] ** 2))),
+            "orientation error RMS (mrad)": 1e3
+            * float(np.sqrt(np.mean(self.orientation_error[window] ** 2))),
             "orientation error max (mrad)": 1e3 * float(self.orientation_error[window].max()),
             "final distance ee to docking point (mm)": 1e3 * float(self.docking_distance[-1]),
             "min manipulability": float(self.manipulability[window].min()),
@@ -160,7 +163,12 @@ def plot(series: RunSeries, path: pathlib.Path, title: str) -> None:
         (axes[1, 0], series.time, series.manipulability, "manipulability (5)"),
         (axes[1, 1], series.state_time, np.degrees(series.max_joint_rate), "max joint rate (deg/s)"),
         (axes[2, 0], series.time, series.min_distance, "chaser-target distance (m)"),
-        (axes[2, 1], series.state_time, np.degrees(series.base_attitude_change), "base attitude change (deg)"),
+        (
+            axes[2, 1],
+            series.state_time,
+            np.degrees(series.base_attitude_change),
+            "base attitude change (deg)",
+        ),
     ]
     for axis, x, y, label in panels:
         axis.plot(x, y)
@@ -221,7 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag-root", default="bags", help="directory the run's bags are written under")
     parser.add_argument("--duration", type=float, default=60.0, help="seconds of approach")
-    parser.add_argument("--standoff", type=float, default=0.15, help="m between ee and docking point at the start")
+    parser.add_argument(
+        "--standoff", type=float, default=0.15, help="m between ee and docking point at the start"
+    )
     args = parser.parse_args(argv)
     run = datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
     summaries = {}

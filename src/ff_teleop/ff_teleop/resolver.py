@@ -32,7 +32,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from ff_kinematics.conventions import QUATERNION_TOLERANCE
 
 from ff_kinematics import (
     FreeFloatingRobot,
@@ -43,6 +42,7 @@ from ff_kinematics import (
     pseudo_inverse,
     satellite_distance_gradient,
 )
+from ff_kinematics.conventions import QUATERNION_TOLERANCE
 from ff_teleop.tracking import closed_loop_twist, orientation_error_angle, pose_error
 
 

@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 import pinocchio as pin
+
 from ff_kinematics.conventions import pose_to_se3, se3_to_pose, skew
 
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])

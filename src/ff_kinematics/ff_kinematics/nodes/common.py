@@ -1,8 +1,7 @@
 """Parameters and loading shared by the ff_kinematics nodes (and the other packages' nodes)."""
 
-from ff_msgs_py.node_tools import Param
-
 from ff_kinematics import FreeFloatingRobot
+from ff_msgs_py.node_tools import Param
 
 ROBOT_PARAMS = (
     Param("robot", "tecsas", "reference robot (tecsas | tecsas_rw); ignored when urdf_path is set"),

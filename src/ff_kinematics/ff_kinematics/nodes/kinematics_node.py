@@ -13,9 +13,6 @@ invalid base pose also forgets the recent ones, since the base pose is then unkn
 import collections
 
 import numpy as np
-from ff_msgs.msg import Jacobian
-from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, pose_to_array
-from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -24,6 +21,9 @@ from std_msgs.msg import Float64
 import ff_kinematics
 from ff_kinematics.conventions import as_pose
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_msgs.msg import Jacobian
+from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, pose_to_array
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 
 PARAMS = (
     *ROBOT_PARAMS,

@@ -6,13 +6,13 @@ joints so that the arm sweeps a varied path; it stops (zero command) and exits a
 """
 
 import numpy as np
-from ff_msgs_py.convert import float64_multi_array
-from ff_msgs_py.node_tools import Param, declare_parameters, run_node
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
 from ff_kinematics.simulation import sinusoidal_joint_rates
+from ff_msgs_py.convert import float64_multi_array
+from ff_msgs_py.node_tools import Param, declare_parameters, run_node
 
 PARAMS = (
     *ROBOT_PARAMS,

@@ -11,9 +11,6 @@ world axes), all stamped with that instant: the plant runs in real time (or in s
 """
 
 import numpy as np
-from ff_msgs.srv import ResetSimulation
-from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
-from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -22,6 +19,9 @@ from std_msgs.msg import Float64MultiArray
 from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
 from ff_kinematics.simulation import Simulation
 from ff_kinematics.target import TargetSatellite, TumblingTarget
+from ff_msgs.srv import ResetSimulation
+from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 
 DEG = np.pi / 180.0
 PARAMS = (

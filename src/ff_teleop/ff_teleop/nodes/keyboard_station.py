@@ -11,13 +11,14 @@ import termios
 import tty
 
 import numpy as np
+from geometry_msgs.msg import TwistStamped
+from rclpy.node import Node
+from std_srvs.srv import SetBool
+
 from ff_msgs.srv import SetTeleopMode
 from ff_msgs_py.convert import array_to_twist
 from ff_msgs_py.node_tools import Param, declare_parameters, run_node
 from ff_teleop.keyboard import ACTIONS, HELP, twist_for_key
-from geometry_msgs.msg import TwistStamped
-from rclpy.node import Node
-from std_srvs.srv import SetBool
 
 PARAMS = (
     Param("rate", 20.0, "command rate (Hz)", minimum=1.0),

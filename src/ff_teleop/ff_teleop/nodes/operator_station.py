@@ -10,17 +10,17 @@ stops publishing and exits after ``duration`` s (0: never), which lets a launch 
 
 import dataclasses
 
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
-from ff_msgs.srv import SetTeleopMode
-from ff_msgs_py.convert import array_to_twist, joint_positions_to_array, pose_to_array, twist_to_array
-from ff_msgs_py.node_tools import Param, declare_parameters, run_node
-from ff_teleop.operator_model import OperatorConfig, OperatorModel
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ff_kinematics import TargetSatellite
+from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_msgs.srv import SetTeleopMode
+from ff_msgs_py.convert import array_to_twist, joint_positions_to_array, pose_to_array, twist_to_array
+from ff_msgs_py.node_tools import Param, declare_parameters, run_node
 from ff_teleop import docking_frame
+from ff_teleop.operator_model import OperatorConfig, OperatorModel
 
 PARAMS = (
     *ROBOT_PARAMS,

@@ -19,11 +19,6 @@ is relative to the target's docking frame and (13) keeps the end-effector on tha
 import math
 
 import numpy as np
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
-from ff_msgs.msg import TeleopStatus
-from ff_msgs.srv import SetTeleopMode
-from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
-from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.node import Node
 from rclpy.time import Time
@@ -32,6 +27,11 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 
 from ff_kinematics import TargetSatellite
+from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_msgs.msg import TeleopStatus
+from ff_msgs.srv import SetTeleopMode
+from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
+from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
 from ff_teleop import (
     RelativeReference,
     Resolution,
@@ -261,7 +261,9 @@ class TeleopNode(Node):
             twist = rotate_twist(twist, self.robot.ee_pose(self.q, self.base_pose)[3:])
         if self.mode == TeleopStatus.MODE_TRACK:
             if self.target_pose is None or self.target_twist is None:
-                return self.halted(resolver.at_rest(Status.COMMAND_STALE, "target_pose / target_twist missing"))
+                return self.halted(
+                    resolver.at_rest(Status.COMMAND_STALE, "target_pose / target_twist missing")
+                )
             return self.track(twist)
         return resolver.resolve(self.q, self.base_pose, twist, self.target_pose)
 

@@ -16,9 +16,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_kinematics.nodes.common import ROBOT_PARAMS, TARGET_PARAM, load_robot, load_target
 from ff_kinematics.simulation import Simulation
-from ff_kinematics.target import TargetSatellite, TumblingTarget
+from ff_kinematics.target import TumblingTarget
 from ff_msgs.srv import ResetSimulation
 from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
 from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
@@ -38,7 +38,7 @@ PARAMS = (
     ),
     Param("momentum", [0.0] * 6, "total momentum [linear (N s); angular about the CoM (N m s)], world axes"),
     Param("command_timeout", 0.5, "s without a command after which the joints are stopped", minimum=0.0),
-    Param("target_urdf", "", "URDF of the target satellite; empty = the reference target"),
+    TARGET_PARAM,
     Param(
         "target_initial_pose",
         [3.5, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0],
@@ -62,11 +62,7 @@ class SimNode(Node):
         super().__init__(self.default_name, **kwargs)
         self.params = params = declare_parameters(self, PARAMS)
         self.robot = robot = load_robot(params)
-        satellite = (
-            TargetSatellite.from_urdf(params["target_urdf"])
-            if params["target_urdf"]
-            else TargetSatellite.reference()
-        )
+        satellite = load_target(params)
         target = TumblingTarget(
             satellite,
             params["target_initial_pose"],

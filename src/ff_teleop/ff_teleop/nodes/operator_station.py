@@ -14,8 +14,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ff_kinematics import TargetSatellite
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_kinematics.nodes.common import ROBOT_PARAMS, TARGET_PARAM, load_robot, load_target
 from ff_msgs.srv import SetTeleopMode
 from ff_msgs_py.convert import array_to_twist, joint_positions_to_array, pose_to_array, twist_to_array
 from ff_msgs_py.node_tools import Param, declare_parameters, run_node
@@ -40,7 +39,7 @@ PARAMS = (
     Param("duration", 0.0, "s of commanding before the station exits (0: run until stopped)", minimum=0.0),
     Param("set_teleop_mode", True, "switch ff_teleop to the mode the behaviour needs before commanding"),
     Param("teleop_node", "/ff_teleop", "name of the ff_teleop node to command"),
-    Param("target_urdf", "", "URDF of the target (docking frame); empty = the reference target"),
+    TARGET_PARAM,
 )
 
 
@@ -51,11 +50,7 @@ class OperatorStation(Node):
         super().__init__(self.default_name, **kwargs)
         self.params = params = declare_parameters(self, PARAMS)
         self.robot = load_robot(params)
-        target = (
-            TargetSatellite.from_urdf(params["target_urdf"])
-            if params["target_urdf"]
-            else TargetSatellite.reference()
-        )
+        target = load_target(params)
         self.docking = target.docking_offset
         self.model = OperatorModel(
             OperatorConfig(**{f.name: params[f.name] for f in dataclasses.fields(OperatorConfig)})

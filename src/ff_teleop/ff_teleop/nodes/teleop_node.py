@@ -26,8 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool
 
-from ff_kinematics import TargetSatellite
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_kinematics.nodes.common import ROBOT_PARAMS, TARGET_PARAM, load_robot, load_target
 from ff_msgs.msg import TeleopStatus
 from ff_msgs.srv import SetTeleopMode
 from ff_msgs_py.convert import float64_multi_array, joint_positions_to_array, pose_to_array, twist_to_array
@@ -93,7 +92,7 @@ PARAMS = (
     Param(
         "tracking_gain", [2.0, 2.0, 2.0, 2.0, 2.0, 2.0], "diagonal K of eq. (13), 1/s (linear x3, angular x3)"
     ),
-    Param("target_urdf", "", "URDF of the target (geometry, docking frame); empty = the reference target"),
+    TARGET_PARAM,
     Param("world_frame", "world", "frame of poses and world-frame twists"),
     REJECTION_LOG_PARAM,
 )
@@ -106,8 +105,7 @@ class TeleopNode(Node):
         super().__init__(self.default_name, **kwargs)
         self.params = params = declare_parameters(self, PARAMS)
         self.robot = load_robot(params)
-        target_urdf = params["target_urdf"]
-        self.target = TargetSatellite.from_urdf(target_urdf) if target_urdf else TargetSatellite.reference()
+        self.target = load_target(params)
         config = ResolverConfig.from_mapping({p.name: params[p.name] for p in RESOLVER_PARAMS})
         self.resolver = Resolver(self.robot, config, self.target)
         self.gain = tracking_gain(params["tracking_gain"])

@@ -178,3 +178,33 @@ def test_satellite_distance_gradient_is_the_rate_under_the_base_reaction(robot):
         numeric.append((ahead - behind) / (2 * step))
     np.testing.assert_allclose(gradient, numeric, atol=1e-7)
     assert np.abs(gradient[:7]).max() > 1e-3
+
+
+def test_distance_is_robust_over_random_poses():
+    """GJK at a very tight tolerance returned wrong distances (off by up to 0.3 m) on ~0.3 % of random
+    box-cylinder poses; the library's distance must agree with coal's default request on all of them."""
+    import coal
+    import pinocchio as pin
+
+    from ff_kinematics import satellite_closest_points
+
+    robot, target = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
+    rng = np.random.default_rng(1)
+    (box, _, _), *_ = robot._chaser_geometry(False)
+    default = coal.DistanceRequest()
+    for _ in range(1500):
+        q = rng.uniform(robot.lower, robot.upper)
+        rotation = pin.exp3(rng.normal(size=3))
+        target_pose = np.concatenate(
+            [rng.normal(size=3) * 1.5 + [2.5, 0.0, 0.0], pin.Quaternion(rotation).coeffs()]
+        )
+        closest = satellite_closest_points(robot, q, [0, 0, 0, 0, 0, 0, 1.0], target, target_pose)
+        target_placement = pin.XYZQUATToSE3(target_pose)
+        expected = min(
+            coal.distance(box, coal.Transform3s(np.eye(3), np.zeros(3)), shape,
+                          coal.Transform3s((target_placement * placement).rotation, (target_placement * placement).translation),
+                          default, coal.DistanceResult())
+            for shape, placement in target.collision_geometries
+        )  # fmt: skip
+        assert closest.distance == pytest.approx(expected, abs=1e-5)
+        assert np.isfinite(closest.chaser_point).all() and np.isfinite(closest.normal).all()

@@ -121,23 +121,64 @@ class ClosestPoints:
     """Its Pinocchio joint id."""
 
 
-_DISTANCE_REQUEST = coal.DistanceRequest()
-# GJK's witness points on curved shapes converge much more slowly than the distance (a 1e-10 tolerance
-# leaves them ~1e-5 m off, i.e. a 1e-5 relative error in the gradient's normal); 1e-14 costs no more time.
-_DISTANCE_REQUEST.gjk_tolerance = 1e-14
-# At that tolerance GJK/EPA has been seen to fail outright (distance -1.8e308, NaN witnesses) on a pose
-# 1.39 m apart that the default request solves; such a result is retried with the default request.
-_FALLBACK_DISTANCE_REQUEST = coal.DistanceRequest()
+def _request(tolerance: float | None) -> coal.DistanceRequest:
+    request = coal.DistanceRequest()
+    if tolerance is not None:
+        request.gjk_tolerance = tolerance
+    return request
+
+
+# GJK at 1e-10 gets the distance right; at 1e-14 (or 1e-12) it returned, on 13 of 4000 random box-cylinder
+# poses, distances off by up to 0.3 m with witness points consistent with them, and on some others
+# -1.8e308 with NaN witnesses. But the witness points on curved shapes converge much more slowly than the
+# distance: at 1e-10 they are ~1e-5 m off, a 1e-5 relative error in the gradient's normal. So the distance
+# comes from a 1e-10 solve, and the witnesses from a 1e-14 refinement when it agrees with that distance.
+_DISTANCE_REQUEST = _request(1e-10)
+_WITNESS_REQUEST = _request(1e-14)
+_FALLBACK_DISTANCE_REQUEST = _request(None)
+_REFINEMENT_AGREEMENT = 1e-7  # m
+
+
+def _pair_distance(
+    shape_a, transform_a, shape_b, transform_b, witnesses: bool
+) -> tuple[float, coal.DistanceResult]:
+    """Signed distance between two coal shapes (the 1e-10 solve) and the result carrying the witness points
+    and normal (the 1e-14 refinement when asked for and consistent, else the same solve)."""
+    result = coal.DistanceResult()
+    distance = coal.distance(shape_a, transform_a, shape_b, transform_b, _DISTANCE_REQUEST, result)
+    if not (np.isfinite(distance) and np.isfinite(result.getNearestPoint1()).all()):
+        result = coal.DistanceResult()
+        distance = coal.distance(
+            shape_a, transform_a, shape_b, transform_b, _FALLBACK_DISTANCE_REQUEST, result
+        )
+    if witnesses:
+        refined = coal.DistanceResult()
+        refined_distance = coal.distance(
+            shape_a, transform_a, shape_b, transform_b, _WITNESS_REQUEST, refined
+        )
+        if (
+            np.isfinite(refined.getNearestPoint1()).all()
+            and abs(refined_distance - distance) <= _REFINEMENT_AGREEMENT
+        ):
+            return distance, refined  # the distance of the robust solve, whatever is asked for
+    return distance, result
 
 
 def satellite_closest_points(
-    robot: FreeFloatingRobot, q, base_pose, target: TargetSatellite, target_pose, include_arm: bool = False
+    robot: FreeFloatingRobot,
+    q,
+    base_pose,
+    target: TargetSatellite,
+    target_pose,
+    include_arm: bool = False,
+    witnesses: bool = True,
 ) -> ClosestPoints:
     """Closest points between the chaser and the target satellite (coal), section 2 objective 3.
 
     The chaser is the base's collision geometry and, if ``include_arm``, the arm links' too. By default the
     arm is left out: the objective of the paper is the distance between the two satellites, and the tool
-    necessarily reaches the target's docking fixture.
+    necessarily reaches the target's docking fixture. ``witnesses=False`` skips refining the witness points
+    (needed by the gradient, not by the distance).
     """
     model, data = robot.model, robot._data
     qf = robot._configuration(q, base_pose)
@@ -152,20 +193,9 @@ def satellite_closest_points(
     for shape, placement, joint in robot._chaser_geometry(include_arm):
         chaser_transform = _transform(placement)
         for target_shape, target_transform in target_shapes:
-            result = coal.DistanceResult()
-            distance = coal.distance(
-                shape, chaser_transform, target_shape, target_transform, _DISTANCE_REQUEST, result
+            distance, result = _pair_distance(
+                shape, chaser_transform, target_shape, target_transform, witnesses
             )
-            if not (np.isfinite(distance) and np.isfinite(result.getNearestPoint1()).all()):
-                result = coal.DistanceResult()
-                distance = coal.distance(
-                    shape,
-                    chaser_transform,
-                    target_shape,
-                    target_transform,
-                    _FALLBACK_DISTANCE_REQUEST,
-                    result,
-                )
             if best is None or distance < best.distance:
                 best = ClosestPoints(
                     distance=float(distance),
@@ -186,7 +216,9 @@ def satellite_distance(
     robot: FreeFloatingRobot, q, base_pose, target: TargetSatellite, target_pose, include_arm: bool = False
 ) -> float:
     """Minimum distance (m) between chaser and target satellite; see :func:`satellite_closest_points`."""
-    return satellite_closest_points(robot, q, base_pose, target, target_pose, include_arm).distance
+    return satellite_closest_points(
+        robot, q, base_pose, target, target_pose, include_arm, witnesses=False
+    ).distance
 
 
 def satellite_distance_gradient(

@@ -16,6 +16,7 @@ SUBCOMMAND_MODULES = (
     ("record", "ff_msgs_py.bag.cli"),
     ("play", "ff_msgs_py.bag.cli"),
     ("bag", "ff_msgs_py.bag.cli"),
+    ("optimize", "ff_planner.cli"),
 )
 
 

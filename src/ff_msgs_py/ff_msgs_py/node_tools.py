@@ -100,13 +100,15 @@ class ReasonLog:
             self._log(reason)
 
 
-def run_node(node_class, args=None) -> None:
+def run_node(node_class, args=None, executor_factory=None) -> None:
     """Entry point of a node executable: construct, spin until SIGINT or SIGTERM, then clean up.
 
     rclpy's own signal handler shuts the context down under the executor's feet, and a message
     being taken at that instant raises from inside the executor; so the signals only set a flag
     here, and the node stops spinning between callbacks. A node that rejects its parameters
     (ValueError while constructing) exits with code 2 and the reason on the log, not a traceback.
+    ``executor_factory`` (default: rclpy's SingleThreadedExecutor) makes the executor; a node with
+    long-running callbacks defines ``before_shutdown()``, called before the executor shuts down.
     """
     import signal
     import threading
@@ -125,12 +127,14 @@ def run_node(node_class, args=None) -> None:
         rclpy.logging.get_logger(node_class.default_name).fatal(str(error))
         rclpy.try_shutdown()
         raise SystemExit(2) from None
-    executor = SingleThreadedExecutor()
+    executor = (executor_factory or SingleThreadedExecutor)()
     executor.add_node(node)
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
     finally:
+        if hasattr(node, "before_shutdown"):
+            node.before_shutdown()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -9,4 +9,5 @@ float64 stop_time                  # s of simulated time at which tracking stopp
 uint32 evaluations                 # tracking simulations run for this start
 uint32 iterations                  # optimizer iterations
 float64 compute_time               # s, wall time of this start in its worker
+float64 cpu_time                   # s, CPU time of its worker for it (what it costs on an idle core)
 string message                     # the optimizer's termination message

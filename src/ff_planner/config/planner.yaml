@@ -5,7 +5,7 @@
   ros__parameters:
     robot: tecsas
     workers: 0                      # worker processes; 0 = one per core
-    dt: 0.25                        # s, tracking step of the cost (docs/planner.md: arcs within 0.6 deg of dt = 0.01)
+    dt: 0.5                         # s, tracking step of the cost (docs/planner.md: arcs within ~1 deg of dt = 0.01)
     integration_method: midpoint    # rk4 | midpoint | euler (midpoint and rk4 give the same arcs to 0.01 deg)
     tracking_gain: 1.0              # 1/s, K of eq. (13)
     inverse: pseudo_inverse         # the paper's eq. (2); "damped" is ff_teleop's default
@@ -14,5 +14,5 @@
     distance_gain: 2.0
     null_space_share: 0.5
     method: SLSQP                   # SLSQP | COBYQA | COBYLA | Nelder-Mead
-    max_iterations: 8               # per start
+    max_iterations: 5               # per start
     sample_starts: 3                # space-filling starts besides the five Figure-4 sets and the user's

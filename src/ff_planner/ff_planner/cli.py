@@ -13,7 +13,6 @@ without it.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import pathlib
@@ -29,8 +28,12 @@ def register(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
     )
     parser.add_argument("--node", default="/ff_planner", help="planner node name (default /ff_planner)")
-    parser.add_argument("--guess", action="append", default=[], metavar="Q1,...,Q7", help="an initial guess (rad); repeatable")
-    parser.add_argument("--no-figure4", action="store_true", help="do not start from the paper's Figure-4 sets")
+    parser.add_argument(
+        "--guess", action="append", default=[], metavar="Q1,...,Q7", help="an initial guess (rad); repeatable"
+    )
+    parser.add_argument(
+        "--no-figure4", action="store_true", help="do not start from the paper's Figure-4 sets"
+    )
     parser.add_argument("--samples", type=int, help="space-filling starts (default: the node's)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the space-filling sample")
     parser.add_argument("--method", default="", help="SLSQP (default), COBYQA, COBYLA or Nelder-Mead")
@@ -96,6 +99,7 @@ def result_to_dict(result) -> dict:
             "evaluations": row.evaluations,
             "iterations": row.iterations,
             "compute_time": row.compute_time,
+            "cpu_time": row.cpu_time,
             "message": row.message,
         }
         for row in result.starts
@@ -133,7 +137,9 @@ def figure4_table(answer: dict) -> str:
     lines.append(["evaluations", *(str(row["evaluations"]) for row in starts)])
     lines.append(["time (s)", *(f"{row['compute_time']:.1f}" for row in starts)])
     widths = [max(len(line[i]) for line in lines) for i in range(len(lines[0]))]
-    return "\n".join("  ".join(cell.rjust(width) for cell, width in zip(line, widths, strict=True)) for line in lines)
+    return "\n".join(
+        "  ".join(cell.rjust(width) for cell, width in zip(line, widths, strict=True)) for line in lines
+    )
 
 
 def write_plots(answer: dict, directory: pathlib.Path) -> list[pathlib.Path]:
@@ -202,16 +208,19 @@ def _progress(feedback) -> None:
 def call_planner(args):
     """Send the request (action with progress, or service) and return the result message."""
     import rclpy
+    from rclpy.action import ActionClient
+
     from ff_msgs.action import Optimize
     from ff_msgs.srv import OptimizeInitialConfiguration
-    from rclpy.action import ActionClient
 
     rclpy.init()
     node = rclpy.create_node("ff_optimize_cli")
     try:
         node_name = "/" + args.node.strip("/")
         if args.no_progress:
-            client = node.create_client(OptimizeInitialConfiguration, f"{node_name}/optimize_initial_configuration")
+            client = node.create_client(
+                OptimizeInitialConfiguration, f"{node_name}/optimize_initial_configuration"
+            )
             if not client.wait_for_service(timeout_sec=min(args.timeout, 30.0)):
                 raise TimeoutError(f"no service {node_name}/optimize_initial_configuration")
             future = client.call_async(build_request(args, OptimizeInitialConfiguration.Request()))

@@ -26,9 +26,9 @@ import enum
 import math
 
 import numpy as np
-from ff_kinematics.simulation import plant_joint_rates
 
 from ff_kinematics import TumblingTarget, integrate
+from ff_kinematics.simulation import plant_joint_rates
 from ff_planner.problem import PlanningProblem, reference_robot
 from ff_teleop import Resolver, Status, docking_frame, tracking_gain
 
@@ -233,24 +233,40 @@ class TrackingCost:
             violated = [i for i, margin in enumerate(margins) if margin < 0.0]
             if violated:
                 if previous is None:  # already outside at t = 0
-                    worst = min(violated, key=lambda i: margins[i])
-                    return self._result(0.0, CONSTRAINTS[worst], initial, k + 1)
-                crossings = [(t - dt + dt * _zero_fraction(previous[i], margins[i]), i) for i in violated]
-                stop, i = min(crossings)
-                return self._result(stop, CONSTRAINTS[i], initial, k + 1)
+                    i = min(violated, key=lambda i: margins[i])
+                    stop = 0.0
+                else:
+                    stop, i = min(
+                        (t - dt + dt * _zero_fraction(previous[i], margins[i]), i) for i in violated
+                    )
+                return self._result(stop, CONSTRAINTS[i], initial, k + 1, self._which(i, q, resolution))
             if t >= cap:
                 return self._result(cap, StopReason.ARC_CAP, initial, k + 1)
             # A joint reaching its limit within this step, along the commanded (linear) motion.
             commanded = resolution.joint_rates
-            ahead = self._joint_margin(q + dt * commanded)
-            if ahead < 0.0:
+            ahead = q + dt * commanded
+            ahead_margin = self._joint_margin(ahead)
+            if ahead_margin < 0.0:
+                stop = t + dt * _zero_fraction(margins[0], ahead_margin)
                 return self._result(
-                    t + dt * _zero_fraction(margins[0], ahead), StopReason.JOINT_LIMIT, initial, k + 1
+                    stop, StopReason.JOINT_LIMIT, initial, k + 1, self._which(0, ahead, resolution)
                 )
             rates = plant_joint_rates(q, commanded, robot.lower, robot.upper, robot.velocity_limits, dt)
             q, base_pose = integrate(robot, q, base_pose, rates, dt, method=problem.integration_method)
             previous = margins
         raise AssertionError("the reference covers the arc cap, so the loop returns before its end")
+
+    def _which(self, constraint: int, q: np.ndarray, resolution) -> str:
+        """The joint behind a joint-limit or joint-rate stop, e.g. "joint7 upper limit"."""
+        names = self.robot.joint_names
+        if CONSTRAINTS[constraint] is StopReason.JOINT_LIMIT:
+            below, above = self.lower - q, q - self.upper
+            j = int(np.argmax(np.maximum(below, above)))
+            return f"{names[j]} {'lower' if below[j] > above[j] else 'upper'} limit"
+        if CONSTRAINTS[constraint] is StopReason.JOINT_RATE:
+            j = int(np.argmax(np.abs(resolution.joint_rates) / self.resolver.rate_limits))
+            return f"{names[j]} rate"
+        return ""
 
     def _result(
         self, stop_time: float, reason: StopReason, initial: np.ndarray, steps: int, detail: str = ""

@@ -3,9 +3,10 @@
 Each start maximises the tracked arc (:class:`ff_planner.cost.TrackingCost`) over the joint limits
 with SQP (scipy's SLSQP), the constraints at t = 0 given to it as explicit inequalities: good optima sit
 on that boundary, and one step past it the arc drops to zero. Starts are the paper's five Figure-4 sets
-(on our robot just five diverse guesses), the user's guesses and a space-filling sample (scrambled
-Sobol, screened for feasibility at t = 0), run in parallel over the cores. A start infeasible at t = 0
-is first moved to the nearest configuration with some margin (the arc is zero, hence flat, out there).
+(on our robot just five diverse guesses), the user's guesses and a space-filling sample (the
+longest-tracking points of a scrambled Sobol sample), run in parallel over the cores. A start
+infeasible at t = 0 is first moved to a nearby configuration with some margin (the arc is zero, hence
+flat, out there).
 
 Every evaluated configuration is remembered and each start reports the best one, so no start ever
 returns less than its initial guess, whatever the optimizer's last iterate. Derivative-free methods
@@ -22,10 +23,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import math
 import multiprocessing
 import os
 import queue
+import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -34,11 +37,12 @@ import numpy as np
 from scipy.optimize import least_squares, minimize
 from scipy.stats import qmc
 
-from ff_planner.cost import StopReason, TrackingCost, TrackingResult
+from ff_planner.cost import TrackingCost, TrackingResult
 from ff_planner.problem import FIGURE_4_SETS, PlanningProblem
 
 METHODS = ("SLSQP", "COBYQA", "COBYLA", "Nelder-Mead")
-DERIVATIVE_FREE = ("COBYQA", "COBYLA", "Nelder-Mead")
+"""SQP (the paper's) and three derivative-free methods for comparison."""
+NO_STARTS = "no starts: enable the Figure-4 sets, give initial guesses or ask for samples"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,7 +50,7 @@ class OptimizerSettings:
     """How to search; validated on construction."""
 
     method: str = "SLSQP"
-    max_iterations: int = 8
+    max_iterations: int = 5
     """SLSQP iterations per start (each costs about n + 2 tracking simulations); for the
     derivative-free methods the budget is the same number of simulations: max_iterations * (n + 2)."""
     tolerance: float = 1e-3
@@ -58,16 +62,22 @@ class OptimizerSettings:
     initial_guesses: tuple[tuple[float, ...], ...] = ()
     """The user's starts (rad)."""
     sample_starts: int = 0
-    """Space-filling starts, drawn from a scrambled Sobol sequence and kept if feasible at t = 0."""
+    """Space-filling starts: the longest-tracking points of a scrambled Sobol sample over the joint limits."""
     seed: int = 0
     """Seed of the space-filling sample."""
     screening_factor: int = 64
-    """Sobol points drawn per space-filling start wanted (the rest are infeasible at t = 0)."""
+    """Sobol points screened per space-filling start: each is checked at t = 0 (one resolver call) and,
+    if feasible (about a quarter on the reference problem), tracked once."""
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
-        for name, minimum in (("max_iterations", 1), ("sample_starts", 0), ("seed", 0), ("screening_factor", 1)):
+        for name, minimum in (
+            ("max_iterations", 1),
+            ("sample_starts", 0),
+            ("seed", 0),
+            ("screening_factor", 1),
+        ):
             value = getattr(self, name)
             if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < minimum:
                 raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -112,6 +122,9 @@ class StartOutcome:
     evaluations: int
     iterations: int
     compute_time: float
+    """Wall time (s) of this start in its worker."""
+    cpu_time: float
+    """CPU time (s) of its worker process for it (what the start costs on an idle core)."""
     message: str
 
     @property
@@ -129,6 +142,8 @@ class Optimization:
     """In start order (Figure-4 sets, user's guesses, samples); cancelled starts are missing."""
     compute_time: float
     cancelled: bool = False
+    screening_evaluations: int = 0
+    """Tracking simulations spent choosing the space-filling starts."""
 
     @property
     def best(self) -> StartOutcome:
@@ -143,7 +158,8 @@ class Optimization:
 
     @property
     def evaluations(self) -> int:
-        return sum(s.evaluations for s in self.starts)
+        """Tracking simulations in all: the screening's and every start's."""
+        return self.screening_evaluations + sum(s.evaluations for s in self.starts)
 
 
 class Cancelled(Exception):
@@ -151,39 +167,63 @@ class Cancelled(Exception):
 
 
 # ------------------------------------------------------------------------------------------ starts
-def build_starts(problem: PlanningProblem, settings: OptimizerSettings, cost: TrackingCost | None = None) -> list[Start]:
+def build_starts(
+    problem: PlanningProblem, settings: OptimizerSettings, map_function: Callable = map
+) -> list[Start]:
     """The starts in table order: Figure-4 sets, the user's guesses, the space-filling sample.
 
-    ValueError if a user's guess lies outside the joint limits.
+    ``map_function`` evaluates the screening (``map``, or a pool's). ValueError if a user's guess lies
+    outside the joint limits or there is no start at all.
     """
+    starts = given_starts(problem, settings) + sample_starts(problem, settings, map_function)[0]
+    if not starts:
+        raise ValueError(NO_STARTS)
+    return starts
+
+
+def given_starts(problem: PlanningProblem, settings: OptimizerSettings) -> list[Start]:
+    """The Figure-4 sets (if enabled) and the user's guesses (checked against the joint limits)."""
     starts = []
     if settings.figure4_sets:
         starts += [Start(f"figure4_set{k + 1}", q) for k, q in enumerate(FIGURE_4_SETS)]
     for k, guess in enumerate(settings.initial_guesses):
-        starts.append(Start(f"user{k + 1}", tuple(problem.check_configuration(f"initial guess {k + 1}", guess))))
-    if settings.sample_starts:
-        cost = cost or TrackingCost(problem)
-        samples = space_filling_starts(cost, settings.sample_starts, settings.seed, settings.screening_factor)
-        starts += [Start(f"sample{k + 1}", tuple(q.tolist())) for k, q in enumerate(samples)]
-    if not starts:
-        raise ValueError("no starts: enable the Figure-4 sets, give initial guesses or ask for samples")
+        q = problem.check_configuration(f"initial guess {k + 1}", guess)
+        starts.append(Start(f"user{k + 1}", tuple(q.tolist())))
     return starts
 
 
-def space_filling_starts(cost: TrackingCost, count: int, seed: int, screening_factor: int = 64) -> list[np.ndarray]:
-    """The first ``count`` points of a scrambled Sobol sequence over the joint limits that satisfy the
-    constraints at t = 0 (fewer if not enough of ``count * screening_factor`` points do)."""
-    problem = cost.problem
-    draws = 2 ** math.ceil(math.log2(count * screening_factor))  # Sobol points come in powers of two
+def sample_starts(
+    problem: PlanningProblem, settings: OptimizerSettings, map_function: Callable = map
+) -> tuple[list[Start], int]:
+    """The space-filling starts and the tracking simulations their screening took."""
+    if not settings.sample_starts:
+        return [], 0
+    candidates = sobol_candidates(problem, settings.sample_starts * settings.screening_factor, settings.seed)
+    arcs = list(map_function(screening_arc, candidates, itertools.repeat(problem)))
+    samples = best_candidates(candidates, arcs, settings.sample_starts)
+    tracked = sum(arc > 0.0 for arc in arcs)  # the feasible ones, each tracked once
+    return [Start(f"sample{k + 1}", tuple(q.tolist())) for k, q in enumerate(samples)], tracked
+
+
+def sobol_candidates(problem: PlanningProblem, count: int, seed: int) -> list[np.ndarray]:
+    """``count`` (rounded up to a power of two) scrambled Sobol points over the joint limits."""
+    draws = 2 ** math.ceil(math.log2(max(count, 2)))
     unit = qmc.Sobol(d=problem.lower.size, scramble=True, seed=seed).random(draws)
-    candidates = qmc.scale(unit, problem.lower, problem.upper)
-    chosen = []
-    for q in candidates:
-        if (cost.initial_margins(q) > 0.0).all():
-            chosen.append(q)
-            if len(chosen) == count:
-                break
-    return chosen
+    return list(qmc.scale(unit, problem.lower, problem.upper))
+
+
+def screening_arc(q, problem: PlanningProblem) -> float:
+    """Arc (deg) tracked from q, 0 without simulating if the constraints fail at t = 0."""
+    cost = _worker_cost(problem)
+    if not (cost.initial_margins(q) > 0.0).all():
+        return 0.0
+    return cost.evaluate(q).arc_deg
+
+
+def best_candidates(candidates: Sequence[np.ndarray], arcs: Sequence[float], count: int) -> list[np.ndarray]:
+    """The ``count`` candidates with the longest positive arcs, longest first (ties: Sobol order)."""
+    order = sorted((i for i, arc in enumerate(arcs) if arc > 0.0), key=lambda i: (-arcs[i], i))
+    return [candidates[i] for i in order[:count]]
 
 
 # ---------------------------------------------------------------------------------- one start
@@ -233,7 +273,7 @@ def optimize_start(
     should_stop: Callable[[], bool] = lambda: False,
 ) -> StartOutcome:
     """Optimise one start in this process; on cancellation the best point so far is returned."""
-    began = time.perf_counter()
+    began, began_cpu = time.perf_counter(), time.process_time()
     evaluations_before = cost.evaluations
     objective = _Objective(cost, should_stop)
     q0 = np.asarray(start.q0, dtype=float)
@@ -254,6 +294,7 @@ def optimize_start(
         evaluations=cost.evaluations - evaluations_before,
         iterations=iterations,
         compute_time=time.perf_counter() - began,
+        cpu_time=time.process_time() - began_cpu,
         message=message,
     )
 
@@ -296,7 +337,11 @@ def _maximise(objective: _Objective, x0: np.ndarray, settings: OptimizerSettings
     bounds = list(zip(cost.lower, cost.upper, strict=True))
     constraints = [{"type": "ineq", "fun": objective.margins}]
     if settings.method == "SLSQP":
-        options = {"maxiter": settings.max_iterations, "ftol": settings.tolerance, "eps": settings.finite_difference_step}
+        options = {
+            "maxiter": settings.max_iterations,
+            "ftol": settings.tolerance,
+            "eps": settings.finite_difference_step,
+        }
     elif settings.method == "COBYQA":
         options = {"maxfev": settings.evaluation_budget, "initial_tr_radius": 0.1}
     elif settings.method == "COBYLA":
@@ -328,6 +373,7 @@ def _simplex(x0: np.ndarray, cost: TrackingCost, size: float) -> np.ndarray:
 _ENVIRONMENT_LOCK = threading.Lock()
 _SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 _CANCEL_SLOTS = 64
+_STARTUP_TIMEOUT = 120.0
 
 _worker_flags = None
 _worker_costs: dict[PlanningProblem, TrackingCost] = {}
@@ -349,9 +395,14 @@ def _single_thread_blas_environment():
                     os.environ[name] = value
 
 
-def _init_worker(flags) -> None:
+def _init_worker(flags, ready) -> None:
+    """Worker set-up. Ctrl-C in a terminal signals the whole process group: a worker interrupted while
+    holding the pool's task-queue lock would deadlock Pool.terminate, so workers ignore SIGINT and leave
+    it to the owner, which stops them with :meth:`Planner.close`."""
     global _worker_flags
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_flags = flags
+    ready.release()
 
 
 def _worker_cost(problem: PlanningProblem) -> TrackingCost:
@@ -362,15 +413,13 @@ def _worker_cost(problem: PlanningProblem) -> TrackingCost:
     return _worker_costs[problem]
 
 
-def _run_start(problem: PlanningProblem, start: Start, settings: OptimizerSettings, slot: int) -> StartOutcome | None:
+def _run_start(
+    problem: PlanningProblem, start: Start, settings: OptimizerSettings, slot: int
+) -> StartOutcome | None:
     """A start in a worker; None when its optimisation was cancelled before it began."""
     if _worker_flags[slot]:
         return None
     return optimize_start(_worker_cost(problem), start, settings, lambda: bool(_worker_flags[slot]))
-
-
-def _run_screening(problem: PlanningProblem, settings: OptimizerSettings) -> list[Start]:
-    return build_starts(problem, settings, _worker_cost(problem))
 
 
 def negative_arc(q, problem: PlanningProblem) -> float:
@@ -402,8 +451,14 @@ class Planner:
         self._flags = context.Array("b", _CANCEL_SLOTS, lock=False)
         self._free_slots = list(range(_CANCEL_SLOTS))
         self._slots_lock = threading.Lock()
+        ready = context.Semaphore(0)
         with _single_thread_blas_environment():
-            self._pool = context.Pool(self.workers, initializer=_init_worker, initargs=(self._flags,))
+            self._pool = context.Pool(self.workers, initializer=_init_worker, initargs=(self._flags, ready))
+        # Ready when every worker is set up (a signal before that would meet default handlers).
+        for _ in range(self.workers):
+            if not ready.acquire(timeout=_STARTUP_TIMEOUT):
+                self.close()
+                raise RuntimeError(f"planner workers not up within {_STARTUP_TIMEOUT} s")
 
     def close(self) -> None:
         self._pool.terminate()
@@ -418,6 +473,14 @@ class Planner:
     def map(self, function, iterable) -> list:
         """``function`` over ``iterable`` in the workers (a top-level, picklable function)."""
         return self._pool.map(function, iterable)
+
+    def starmap(self, function, *iterables) -> list:
+        """As the builtin ``map`` with several iterables, in the workers."""
+        return self._pool.starmap(function, zip(*iterables, strict=False))  # map stops at the shortest
+
+    @property
+    def worker_pids(self) -> list[int]:
+        return [process.pid for process in self._pool._pool]
 
     def worker_thread_counts(self) -> list[tuple[int, str | None]]:
         """:func:`worker_thread_count` from as many tasks as there are workers."""
@@ -436,7 +499,10 @@ class Planner:
         running ones return their best so far at their next tracking simulation."""
         began = time.perf_counter()
         cancelled = False
-        starts = self._pool.apply(_run_screening, (problem, settings)) if settings.sample_starts else build_starts(problem, settings)
+        samples, screening = sample_starts(problem, settings, self.starmap)
+        starts = given_starts(problem, settings) + samples
+        if not starts:
+            raise ValueError(NO_STARTS)
         slot = self._take_slot()
         try:
             done: queue.Queue = queue.Queue()
@@ -470,7 +536,7 @@ class Planner:
         if errors:
             raise errors[0]
         table = tuple(outcomes[i] for i in sorted(outcomes) if outcomes[i] is not None)
-        return Optimization(problem, settings, table, time.perf_counter() - began, cancelled)
+        return Optimization(problem, settings, table, time.perf_counter() - began, cancelled, screening)
 
     def _take_slot(self) -> int:
         with self._slots_lock:
@@ -492,11 +558,3 @@ def optimize(
     """One multi-start optimisation with a pool of its own (for notebooks and scripts)."""
     with Planner(workers) as planner:
         return planner.optimize(problem or PlanningProblem(), settings or OptimizerSettings(), on_start_done)
-
-
-def reason_counts(outcomes: Sequence[StartOutcome]) -> dict[StopReason, int]:
-    """How many starts stopped for each reason."""
-    counts = dict.fromkeys(StopReason, 0)
-    for outcome in outcomes:
-        counts[outcome.result.stop_reason] += 1
-    return counts

@@ -23,10 +23,10 @@ import threading
 
 import numpy as np
 import pinocchio as pin
+
+from ff_kinematics import REFERENCE_ROBOTS, FreeFloatingRobot, TargetSatellite, TumblingTarget
 from ff_kinematics.conventions import QUATERNION_TOLERANCE, pose_to_se3, se3_to_pose
 from ff_kinematics.lie import TABLEAUS
-
-from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_teleop import INVERSES, ResolverConfig
 
 FIGURE_4_SETS = (
@@ -154,8 +154,8 @@ class PlanningProblem:
     """Largest fraction of each joint's rate limit the null-space term may use (ff_teleop.ResolverConfig)."""
 
     def __post_init__(self):
-        if self.robot not in ("tecsas", "tecsas_rw"):
-            raise ValueError(f"robot must be 'tecsas' or 'tecsas_rw', got {self.robot!r}")
+        if self.robot not in REFERENCE_ROBOTS:
+            raise ValueError(f"robot must be one of {REFERENCE_ROBOTS}, got {self.robot!r}")
         robot = reference_robot(self.robot)
         arm = len(robot.arm_joint_names)
         if arm != robot.n:
@@ -213,9 +213,8 @@ class PlanningProblem:
         for name in ("manipulability_gain", "joint_limit_gain", "distance_gain"):
             setattr_(self, name, _number(name, getattr(self, name), minimum=0.0, exclusive=False))
         setattr_(self, "null_space_share", _number("null_space_share", self.null_space_share, minimum=0.0))
-        # Last: the spin axis must be a principal axis for a uniform spin; the docking point must be placeable.
-        self.docking_point_in_target()
-        self._check_principal_axis()
+        # Last, with everything else valid: a uniform spin needs a principal axis (the library checks).
+        TumblingTarget.uniform_spin(self.satellite, self.target_pose(), self.spin_rate, self.spin_axis)
 
     def replace(self, **changes) -> PlanningProblem:
         """A copy with some fields changed (validated again)."""
@@ -253,13 +252,6 @@ class PlanningProblem:
             radial = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
         radial /= np.linalg.norm(radial)
         return satellite.com + self.docking_height * axis + self.radius * radial
-
-    def _check_principal_axis(self) -> None:
-        inertia = self.satellite.inertia
-        axis = np.array(self.spin_axis)
-        moment = inertia @ axis
-        if np.linalg.norm(moment - (axis @ moment) * axis) > 1e-9 * np.linalg.norm(inertia):
-            raise ValueError(f"spin_axis {list(self.spin_axis)} is not a principal axis of the target")
 
     def target_pose(self) -> np.ndarray:
         """Initial pose of the target frame in world (docking point at ``docking_position``)."""

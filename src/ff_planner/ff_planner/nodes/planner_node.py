@@ -21,31 +21,35 @@ import json
 import math
 import threading
 
-import numpy as np
-from ff_msgs.action import Optimize
-from ff_msgs.msg import StartResult
-from ff_msgs.srv import OptimizeInitialConfiguration
-from ff_msgs_py.node_tools import Param, declare_parameters
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
-from ff_planner.optimize import METHODS, Optimization, OptimizerSettings, Planner, StartOutcome
+from ff_msgs.action import Optimize
+from ff_msgs.msg import StartResult
+from ff_msgs.srv import OptimizeInitialConfiguration
+from ff_msgs_py.node_tools import Param, declare_parameters, run_node
+from ff_planner.optimize import METHODS, NO_STARTS, Optimization, OptimizerSettings, Planner, StartOutcome
 from ff_planner.problem import PlanningProblem, reference_robot
 
 PARAMS = (
     Param("robot", "tecsas", "reference robot (arm-only: tecsas)"),
     Param("workers", 0, "worker processes for the starts (0: one per core)", minimum=0),
-    Param("dt", 0.25, "tracking step of the cost's simulation (s); the node suite runs 0.01", minimum=1e-4),
+    Param("dt", 0.5, "tracking step of the cost's simulation (s); the node suite runs 0.01", minimum=1e-4),
     Param("integration_method", "midpoint", "chaser integrator of the cost (rk4 | midpoint | euler)"),
     Param("tracking_gain", 1.0, "K of eq. (13), 1/s", minimum=0.0),
     Param("inverse", "pseudo_inverse", "resolver inverse: pseudo_inverse (paper eq. (2)) | damped"),
     Param("manipulability_gain", 0.5, "k of the manipulability objective (5)", minimum=0.0),
     Param("joint_limit_gain", 5.0, "k of the joint-limit objective (6)", minimum=0.0),
     Param("distance_gain", 2.0, "k of the chaser-target distance objective", minimum=0.0),
-    Param("null_space_share", 0.5, "largest fraction of each rate limit the null-space term may use", minimum=0.0),
+    Param(
+        "null_space_share",
+        0.5,
+        "largest fraction of each rate limit the null-space term may use",
+        minimum=0.0,
+    ),
     Param("method", "SLSQP", f"optimizer: {' | '.join(METHODS)}"),
-    Param("max_iterations", 8, "optimizer iterations per start", minimum=1),
+    Param("max_iterations", 5, "optimizer iterations per start", minimum=1),
     Param("sample_starts", 3, "space-filling starts added to the Figure-4 sets and the user's", minimum=0),
 )
 
@@ -115,7 +119,7 @@ def problem_and_settings(request, base_problem: PlanningProblem, base_settings: 
     for k, guess in enumerate(settings.initial_guesses):
         problem.check_configuration(f"initial guess {k + 1}", guess)
     if not (settings.figure4_sets or settings.initial_guesses or settings.sample_starts):
-        raise ValueError("no starts: enable the Figure-4 sets, give initial guesses or ask for samples")
+        raise ValueError(NO_STARTS)
     return problem, settings
 
 
@@ -131,6 +135,7 @@ def start_row(outcome: StartOutcome) -> StartResult:
         evaluations=int(outcome.evaluations),
         iterations=int(outcome.iterations),
         compute_time=float(outcome.compute_time),
+        cpu_time=float(outcome.cpu_time),
         message=outcome.message,
     )
 
@@ -161,7 +166,9 @@ def fill_result(result, answer: Optimization):
     result.stop_time = float(best.result.stop_time)
     result.success = True
     done = f"{len(answer.starts)} start(s)" + (" (cancelled)" if answer.cancelled else "")
-    result.message = f"best arc {best.arc_deg:.1f} deg from {best.origin} ({done}, {answer.compute_time:.1f} s)"
+    result.message = (
+        f"best arc {best.arc_deg:.1f} deg from {best.origin} ({done}, {answer.compute_time:.1f} s)"
+    )
     return result
 
 
@@ -183,7 +190,9 @@ class PlannerNode(Node):
             null_space_share=params["null_space_share"],
         )
         self.base_settings = OptimizerSettings(
-            method=params["method"], max_iterations=params["max_iterations"], sample_starts=params["sample_starts"]
+            method=params["method"],
+            max_iterations=params["max_iterations"],
+            sample_starts=params["sample_starts"],
         )
         self.planner = Planner(params["workers"] or None)
         self.stopping = threading.Event()
@@ -257,38 +266,18 @@ class PlannerNode(Node):
             goal_handle.abort()
         return result
 
-    def destroy_node(self):
+    def before_shutdown(self) -> None:
         self.stopping.set()  # running optimisations return at their next evaluation
+
+    def destroy_node(self):
+        self.stopping.set()
         self.action_server.destroy()
         self.planner.close()
         return super().destroy_node()
 
 
 def main(args=None) -> None:
-    """As ff_msgs_py.node_tools.run_node, with a multi-threaded executor (run_node's is single-threaded)."""
-    import signal
-
-    import rclpy
     from rclpy.executors import MultiThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
 
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = PlannerNode()
-    except ValueError as error:
-        rclpy.logging.get_logger(PlannerNode.default_name).fatal(str(error))
-        rclpy.try_shutdown()
-        raise SystemExit(2) from None
-    executor = MultiThreadedExecutor(num_threads=_EXECUTOR_THREADS)
-    executor.add_node(node)
-    try:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        node.stopping.set()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # Several threads: two requests are served together, and a cancel arrives while a goal runs.
+    run_node(PlannerNode, args, executor_factory=lambda: MultiThreadedExecutor(num_threads=_EXECUTOR_THREADS))

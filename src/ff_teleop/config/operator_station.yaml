@@ -13,6 +13,7 @@
     linear_noise: 0.002      # m/s
     angular_noise: 0.002     # rad/s
     seed: 0
+    grasp_orientation: [1.0, 0.0, 0.0, 0.0]  # (x, y, z, w): tool turned half a turn about the docking x axis
     duration: 0.0            # s (0: until stopped)
     set_teleop_mode: true
     teleop_node: /ff_teleop

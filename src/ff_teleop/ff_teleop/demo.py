@@ -1,6 +1,9 @@
 """`make demo`: the grasp approach of section 5.2 run by the whole suite, recorded, summarised and plotted.
 
-ff_sim carries `tecsas` with the target spinning at 4 deg/s; the end-effector starts ``standoff`` m
+First the planner (ff_planner's node, asked through `ff optimize`) gives the optimal initial
+configuration of section 5 and the chaser's pose for it; then the approach runs twice, from that
+planned start and from a naive one. In each, ff_sim carries `tecsas` with the target spinning at
+4 deg/s; the end-effector starts ``standoff`` m
 off the docking point (which moves on a 0.4 m circle), oriented as it must be relative to the target.
 ff_teleop tracks the docking frame by (13) while the scripted operator station closes the standoff
 with the reaction delay, gain and tremor of a human. After ``duration`` s everything stops, the bag is
@@ -8,7 +11,7 @@ read back and the summary printed: arc tracked, tracking error (RMS, max), minim
 maximum joint rate, minimum distance between the satellites, base attitude change, and why tracking
 stopped if it did. Plots go next to the bag as ``<bag>.png``.
 
-    python -m ff_teleop.demo [--bag-root bags] [--duration 60] [--standoff 0.15]
+    python -m ff_teleop.demo [--bag-root bags] [--duration 60] [--standoff 0.15] [--no-planner]
 """
 
 from __future__ import annotations
@@ -16,8 +19,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import json
 import math
+import os
 import pathlib
+import subprocess
 import sys
 
 import numpy as np
@@ -26,8 +32,10 @@ import pinocchio as pin
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_teleop.resolver import Status
 
-# The start used when no planner answer is given: the tool on the docking point, pointing into the target.
+# A start chosen by hand (a coarse random search for a configuration that tracks at all): the tool on the
+# docking point, pointing into the target, the base at the world origin.
 NAIVE_START = (0.392, -0.475, -0.45, 1.43, -1.133, 0.497, -1.728)
+IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 SPIN_RATE = math.radians(4.0)
 # Conditions that mean the commanded motion was not achieved, i.e. the paper's constraints acting.
 LIMITING = (
@@ -186,14 +194,37 @@ def plot(series: RunSeries, path: pathlib.Path, title: str) -> None:
     plt.close(figure)
 
 
-def run_approach(bag_dir: pathlib.Path, q0, duration: float, standoff: float) -> RunSeries:
-    """Launch the suite for one approach from q0, record it to ``bag_dir``, and read it back."""
+def ask_planner(timeout: float = 300.0) -> dict:
+    """The planner's answer for the paper's problem: ff_planner's node in its own process, asked by `ff optimize`."""
+    from ament_index_python.packages import get_package_prefix
+
+    node = pathlib.Path(get_package_prefix("ff_planner"), "lib", "ff_planner", "planner_node")
+    planner = subprocess.Popen([str(node)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        asked = subprocess.run(
+            [sys.executable, "-m", "ff_msgs_py.cli", "optimize", "--json", "--no-progress", "--plots", "",
+             "--timeout", str(timeout)],
+            capture_output=True, text=True, timeout=timeout + 60.0, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )  # fmt: skip
+    finally:
+        planner.send_signal(subprocess.signal.SIGINT)
+        planner.wait(30)
+    if asked.returncode != 0:
+        raise RuntimeError(f"ff optimize failed: {asked.stderr.strip() or asked.stdout.strip()}")
+    answer = json.loads(asked.stdout.strip().splitlines()[-1])
+    if not answer.get("success"):
+        raise RuntimeError(f"the planner found no start: {answer.get('message')}")
+    return answer
+
+
+def run_approach(bag_dir: pathlib.Path, q0, base_pose, duration: float, standoff: float) -> RunSeries:
+    """Launch the suite for one approach from (q0, base_pose), record it to ``bag_dir``, and read it back."""
     from ament_index_python.packages import get_package_share_directory
 
     from ff_msgs_py.launch import Launcher, load_description
 
     robot, satellite = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
-    base_pose = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    base_pose = np.asarray(base_pose, dtype=float)
     target_pose, spin = start_state(robot, satellite, q0, base_pose, standoff)
     description = pathlib.Path(get_package_share_directory("ff_teleop"), "launch", "teleop_demo.yaml")
     arguments = {
@@ -228,25 +259,35 @@ def print_summaries(summaries: dict[str, dict]) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag-root", default="bags", help="directory the run's bags are written under")
-    parser.add_argument("--duration", type=float, default=60.0, help="seconds of approach")
+    parser.add_argument("--duration", type=float, default=60.0, help="seconds of approach per start")
     parser.add_argument(
         "--standoff", type=float, default=0.15, help="m between ee and docking point at the start"
     )
+    parser.add_argument("--no-planner", action="store_true", help="run the naive start only")
     args = parser.parse_args(argv)
     run = datetime.datetime.now().strftime("%Y%m%d_%H%M%S")
-    summaries = {}
-    for name, q0 in (("naive start", NAIVE_START),):
-        bag_dir = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_{name.split()[0]}"
-        bag_dir.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            series = run_approach(bag_dir, q0, args.duration, args.standoff)
-        except RuntimeError as error:
-            print(f"demo: {error}", file=sys.stderr)
-            return 1
-        summaries[name] = series.summary()
-        figure = bag_dir.with_suffix(".png")
-        plot(series, figure, f"ff grasp approach from the {name} (q0 = {np.round(q0, 3).tolist()})")
-        print(f"\n{name}: bag {bag_dir}, plots {figure}")
+    starts = {}
+    try:
+        if not args.no_planner:
+            answer = ask_planner()
+            print(
+                f"planner: q0 = {np.round(answer['joint_positions'], 3).tolist()}, predicted arc "
+                f"{answer['arc_deg']:.1f} deg ({answer['stop_reason']}), {answer['compute_time']:.1f} s"
+            )
+            starts["planned start"] = (answer["joint_positions"], answer["base_pose"])
+        starts["naive start"] = (NAIVE_START, IDENTITY_POSE)
+        summaries = {}
+        for name, (q0, base_pose) in starts.items():
+            bag_dir = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_{name.split()[0]}"
+            bag_dir.parent.mkdir(parents=True, exist_ok=True)
+            series = run_approach(bag_dir, q0, base_pose, args.duration, args.standoff)
+            summaries[name] = series.summary()
+            figure = bag_dir.with_suffix(".png")
+            plot(series, figure, f"ff grasp approach from the {name} (q0 = {np.round(q0, 3).tolist()})")
+            print(f"\n{name}: bag {bag_dir}, plots {figure}")
+    except RuntimeError as error:
+        print(f"demo: {error}", file=sys.stderr)
+        return 1
     print_summaries(summaries)
     return 0
 

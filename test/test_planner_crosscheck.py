@@ -80,3 +80,93 @@ def test_predicted_arc_is_the_arc_the_node_suite_tracks(reason):
     assert why is reason
     assert tracked > 10.0
     assert predicted.arc_deg == pytest.approx(tracked, abs=TOLERANCE_DEG)
+
+
+def test_predicted_arc_is_the_arc_the_node_processes_track():
+    """The same check across processes: ff_sim and ff_teleop (tracking mode, the planner's resolver
+    settings) run as nodes, started from the planner's chaser pose for q0; the target's spin is switched
+    on through ff_sim/reset once ff_teleop tracks; the stop is the first status whose joint rates had to
+    be scaled, the arc the target's rotation until then. Tolerance 1.5 deg: the prediction's 1 deg, plus
+    the unsynchronised 100 Hz cycles of the two processes (0.04 deg each)."""
+    import dataclasses
+
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+
+    from ff_msgs.msg import TeleopStatus
+    from ff_msgs.srv import ResetSimulation
+    from ff_msgs_py.convert import array_to_twist, pose_to_array
+    from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
+
+    problem = PlanningProblem(dt=0.5, integration_method="midpoint")
+    q0 = STARTS[StopReason.JOINT_RATE]
+    predicted = TrackingCost(problem).evaluate(q0)
+    assert predicted.stop_reason is StopReason.JOINT_RATE
+    config = dataclasses.asdict(problem.resolver_config())
+    teleop_args = [arg for name, value in config.items() for arg in ("-p", f"{name}:={value}")]
+    gain = [float(problem.tracking_gain)] * 6
+    sim = NodeProcess.ros_node(
+        "ff_kinematics", "sim_node",
+        "-p", f"initial_joint_positions:={list(q0)}",
+        "-p", f"initial_base_pose:={problem.base_pose(q0).tolist()}",
+        "-p", f"target_initial_pose:={problem.target_pose().tolist()}",
+        "-p", "target_angular_velocity:=[0.0, 0.0, 0.0]",
+    )  # fmt: skip
+    teleop = NodeProcess.ros_node(
+        "ff_teleop", "teleop_node", "-p", "initial_mode:=track", "-p", f"tracking_gain:={gain}", *teleop_args
+    )
+    rclpy.init()
+    node = rclpy.create_node("planner_crosscheck")
+    statuses, target_poses = [], []
+    node.create_subscription(TeleopStatus, "/ff_teleop/status", statuses.append, 1000)
+    node.create_subscription(PoseStamped, "target_pose", target_poses.append, 1000)
+    twist_pub = node.create_publisher(TwistStamped, "/ff_teleop/twist_cmds", 10)
+    reset = node.create_client(ResetSimulation, "/ff_sim/reset")
+    zero = TwistStamped(twist=array_to_twist(np.zeros(6)))
+    zero.header.frame_id = "world"
+
+    def operator(condition):
+        def step():
+            twist_pub.publish(zero)
+            return condition()
+
+        return step
+
+    try:
+        sim.wait_for_line("simulating")
+        teleop.wait_for_line("teleop ready")
+        wait_for_subscribers(node, twist_pub)
+        wait_for_publishers(node, "/ff_teleop/status")
+        spin_until(node, reset.service_is_ready, what="/ff_sim/reset")
+        spin_until(
+            node, operator(lambda: statuses and statuses[-1].code == TeleopStatus.NO_WARNING), what="tracking"
+        )
+        future = reset.call_async(
+            ResetSimulation.Request(target_angular_velocity=problem.target_angular_velocity().tolist())
+        )
+        spin_until(node, operator(future.done), what="the reset")
+        assert future.result().success, future.result().message
+        spun_from = len(target_poses)
+        start = node.get_clock().now().to_msg()
+        is_after = lambda m: (m.header.stamp.sec, m.header.stamp.nanosec) >= (start.sec, start.nanosec)  # noqa: E731
+
+        def limited():
+            return any(is_after(s) and s.flags & (1 << TeleopStatus.JOINT_RATE_SCALED) for s in statuses)
+
+        spin_until(
+            node, operator(limited), timeout=predicted.stop_time + 60.0, what="the first rate-limited cycle"
+        )
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        assert teleop.stop() == 0, "".join(teleop.lines)
+        assert sim.stop() == 0, "".join(sim.lines)
+    stop = next(s for s in statuses if is_after(s) and s.flags & (1 << TeleopStatus.JOINT_RATE_SCALED))
+    stop_ns = stop.header.stamp.sec * 10**9 + stop.header.stamp.nanosec
+    before = [
+        m for m in target_poses[spun_from:] if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec <= stop_ns
+    ]
+    first, last = pose_to_array(target_poses[spun_from - 1])[3:], pose_to_array(before[-1])[3:]
+    tracked = 2.0 * math.degrees(math.acos(min(1.0, abs(float(first @ last)))))
+    assert tracked > 10.0
+    assert predicted.arc_deg == pytest.approx(tracked, abs=1.5)

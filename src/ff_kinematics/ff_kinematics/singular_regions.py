@@ -10,17 +10,22 @@ parallel, eq. (11). Column j depends on q_1..q_{j-1} only, so (11) is solved joi
 How :func:`singular_regions` runs section 4.3's iteration:
 
 - Turning joint j rigidly rotates everything beyond it about its axis, so column j+1 as a function of q_j
-  alone is exactly ``A + B cos q_j + C sin q_j`` (A, B, C from one evaluation of (10)), and eq. (12) for
-  q_j is ``a + b cos q_j + c sin q_j = 0``: both roots in closed form, so no root is lost where two
-  branches cross or merge (a fold, ``|a| = hypot(b, c)``). Roots are labelled by the sign in
-  ``q_j = atan2(c, b) +- arccos(-a / hypot(b, c))``, which keeps each branch continuous.
+  alone is exactly ``A + B cos q_j + C sin q_j`` (A, B, C from (10) at three values of q_j, a discrete
+  Fourier transform), and eq. (12) for q_j is ``a + b cos q_j + c sin q_j = 0``: both roots in closed
+  form, so no root is lost where two branches cross or merge (a fold, ``|a| = hypot(b, c)``), and no
+  grid is involved. Roots are labelled by the sign in ``q_j = atan2(c, b) +- arccos(-a / hypot(b, c))``,
+  which keeps each branch continuous.
 - The reference for q_j is the largest of the previous columns, not only x_j: at a solution all non-zero
-  columns are parallel, so this is (12) when every column is non-zero and stays (11) when some vanish.
+  columns are parallel, so this is (12) when every column is non-zero and stays (11) when some vanish
+  (a zero column satisfies (12) trivially with both neighbours). It is oriented like the latest non-zero
+  column, so that the labels do not swap where two columns trade places as the largest.
 - q_j is *free* where the chain does not constrain it: all previous columns vanish (no reference), or (12)
   holds identically in q_j (a = b = c = 0). The paper assumes neither happens except at isolated points;
-  on an arm with a spherical shoulder and link centres of mass on the link axes (our S-R-S ``tecsas``)
-  columns 1-3 are coplanar for every configuration, (12) for j = 2 holds identically and the singular
-  set has two- and three-dimensional pieces. The iteration handles this explicitly:
+  on an arm with a spherical shoulder and the centres of mass of links 1-2 on their axes (our S-R-S
+  ``tecsas``) columns 1-3 are ``z_j x V`` for one fixed vector V (the moment of base and link 1 about
+  the shoulder, plus terms along z_j), so they are coplanar in every configuration, (12) for j = 2
+  holds identically and the singular set has two- and three-dimensional pieces. The iteration handles
+  this explicitly:
 
   * a *family* fixes q_1..q_{k-1} (each either a free value or a labelled root) and sweeps q_k; every
     deeper joint is a labelled root, so each label sequence traces one curve;
@@ -49,12 +54,14 @@ subset of the singular set, which is how the paper's use of the method on Tecsas
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
 
 from ff_kinematics.conventions import as_vector
 from ff_kinematics.robot import FreeFloatingRobot
@@ -63,11 +70,11 @@ BASE_FRAME = "base_link"
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 """Base pose used throughout: with ``base_link`` at the world origin, world coordinates are base_link's."""
 
-DEFAULT_MAX_STEP = 0.02
+DEFAULT_MAX_STEP = 0.05
 """Largest joint-space distance (rad, Euclidean over q_1..q_{n-1}) between consecutive curve points."""
-DEFAULT_WIRE_SPACING = 0.05
+DEFAULT_WIRE_SPACING = 0.1
 """Spacing (rad) of the curves that draw a two-dimensional piece of the singular set."""
-MIN_PARAMETER_STEP = 1e-7
+MIN_PARAMETER_STEP = 1e-9
 """A sweep's parameter step is halved no further than this (rad)."""
 A0_TOLERANCE = 1e-6
 """Distance (m) between B and the first joint axis below which a_0 counts as zero (no paper frame)."""
@@ -114,6 +121,7 @@ class SingularCurve:
     singular set (their column in ``joints`` holds the mid-range value; ``points`` do not depend on them
     when they follow the point's link). ``dimension`` is that of the piece of the singular set the curve
     belongs to (in q_1..q_{n-1}): 1 for a curve proper, 2 for one wire of a surface, and so on.
+    The dimension counts ``free_joints``.
     """
 
     joints: np.ndarray
@@ -121,6 +129,9 @@ class SingularCurve:
     parameter: str
     free_joints: tuple[str, ...] = ()
     dimension: int = 1
+    pinned: tuple[tuple[str, float], ...] = ()
+    """Joints held at special values by the piece the curve belongs to (e.g. where a column of L vanishes),
+    as (name, value); empty for the generic piece."""
 
 
 @dataclass(frozen=True)
@@ -154,6 +165,11 @@ class SingularRegions:
         """All Cartesian curve points stacked, (K, 3), ``base_link``."""
         return _stack([curve.points for curve in self.curves], 3)
 
+    @functools.cached_property
+    def segments(self) -> _Segments:
+        """The Cartesian curves as segments with a search tree (built on first use)."""
+        return _Segments(self.curves)
+
     def cartesian_length(self) -> float:
         """Total length (m) of the Cartesian curves."""
         return float(sum(np.linalg.norm(np.diff(c.points, axis=0), axis=1).sum() for c in self.curves))
@@ -183,6 +199,7 @@ class SingularRegions:
                     "parameter": c.parameter,
                     "free_joints": list(c.free_joints),
                     "dimension": c.dimension,
+                    "pinned": [[name, value] for name, value in c.pinned],
                     "joints": c.joints.tolist(),
                     "points": c.points.tolist(),
                 }
@@ -203,6 +220,7 @@ class SingularRegions:
                     str(c["parameter"]),
                     tuple(c["free_joints"]),
                     int(c["dimension"]),
+                    tuple((str(name), float(value)) for name, value in c["pinned"]),
                 )
                 for c in data["curves"]
             )
@@ -232,7 +250,11 @@ class SingularRegions:
 def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of two (N, 3) arrays."""
     return np.column_stack(
-        (a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2], a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+        (
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        )
     )
 
 
@@ -313,8 +335,9 @@ def singular_regions(
             names[parameter],
             tuple(names[k] for k in range(tail, model.n_arm - 1)),
             dimension,
+            tuple((names[k], float(value)) for k, value in pinned),
         )
-        for joints, parameter, tail, dimension in traced
+        for joints, parameter, tail, dimension, pinned in traced
     )
     _check_singular(model, curves)
     return SingularRegions(
@@ -335,7 +358,8 @@ def distance_to_singular_regions(regions: SingularRegions, point_in_base_link) -
     """Distance (m) from a point (``base_link``) to the nearest Cartesian singular curve, piecewise-linear.
 
     Meant for the current :func:`axis_point`; ``inf`` when there is no singular curve. A surface drawn by
-    wires ``wire_spacing`` apart is over-estimated by at most half that spacing's Cartesian image.
+    wires ``wire_spacing`` apart is over-estimated by at most half that spacing's Cartesian image. Exact
+    for the polylines and fast (a k-d tree of segment midpoints, built once per regions object).
 
     >>> curve = SingularCurve(np.zeros((2, 1)), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), "j1")
     >>> frame = PaperFrame(np.zeros(3), np.eye(3), np.zeros(3), 1.0, 1.0)
@@ -344,19 +368,67 @@ def distance_to_singular_regions(regions: SingularRegions, point_in_base_link) -
     5.0
     """
     point = as_vector("point_in_base_link", point_in_base_link, 3)
-    return min((_distance_to_polyline(curve.points, point) for curve in regions.curves), default=math.inf)
+    return regions.segments.distance(point)
 
 
-def _distance_to_polyline(vertices: np.ndarray, point: np.ndarray) -> float:
-    if len(vertices) == 1:
-        return float(np.linalg.norm(vertices[0] - point))
-    start, segment = vertices[:-1], np.diff(vertices, axis=0)
+class _Segments:
+    """The region polylines as segments (single points as zero-length ones), with a k-d tree of their
+    midpoints: a segment's distance is at least its midpoint's distance minus its half-length."""
+
+    def __init__(self, curves: tuple[SingularCurve, ...]):
+        pieces = [
+            np.stack([c.points[:-1], c.points[1:]], axis=1) if len(c.points) > 1 else c.points[None, [0, 0]]
+            for c in curves
+        ]
+        self.ends = np.concatenate(pieces) if pieces else np.zeros((0, 2, 3))
+        self.tree = cKDTree((self.ends[:, 0] + self.ends[:, 1]) / 2) if len(self.ends) else None
+        self.half_length = float(np.linalg.norm(np.diff(self.ends, axis=1), axis=2).max(initial=0.0) / 2)
+
+    def distance(self, point: np.ndarray) -> float:
+        if self.tree is None:
+            return math.inf
+        _, nearest = self.tree.query(point)
+        bound = _segment_distances(self.ends[[nearest]], point)[0]
+        candidates = self.tree.query_ball_point(point, bound + self.half_length)
+        return float(_segment_distances(self.ends[candidates], point).min(initial=bound))
+
+
+def _segment_distances(ends: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Distance from ``point`` to each segment (S, 2, 3)."""
+    start, segment = ends[:, 0], ends[:, 1] - ends[:, 0]
     length_squared = np.einsum("ij,ij->i", segment, segment)
     along = np.einsum("ij,ij->i", point - start, segment) / np.where(
         length_squared > 0.0, length_squared, 1.0
     )
     nearest = start + np.clip(along, 0.0, 1.0)[:, None] * segment
-    return float(np.sqrt(np.einsum("ij,ij->i", nearest - point, nearest - point).min()))
+    return np.sqrt(np.einsum("ij,ij->i", nearest - point, nearest - point))
+
+
+@dataclass(frozen=True)
+class ChaserSketch:
+    """What Figure 2 draws beside the regions, in ``base_link``: the chaser body as boxes (each base
+    collision geometry's local bounding box, exact for a box: centre, rotation (3, 3) whose columns are
+    the box axes, half extents) and the first joint (its origin and unit axis)."""
+
+    boxes: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+    first_joint_origin: np.ndarray
+    first_joint_axis: np.ndarray
+
+
+def chaser_sketch(robot: FreeFloatingRobot) -> ChaserSketch:
+    """The :class:`ChaserSketch` of a robot (no boxes if its base has no collision geometry)."""
+    boxes = []
+    if robot.collision_model is not None:
+        for item in robot.collision_model.geometryObjects:
+            if item.parentJoint != 1:
+                continue
+            item.geometry.computeLocalAABB()
+            low, high = item.geometry.aabb_local.min_, item.geometry.aabb_local.max_
+            placement = item.placement
+            boxes.append((placement.act((low + high) / 2), placement.rotation.copy(), (high - low) / 2))
+    model = _ColumnModel(robot)
+    axes, points, _, _ = model._kinematics(model._evaluate(np.zeros(model.n_arm)), 1)
+    return ChaserSketch(tuple(boxes), points[0].copy(), axes[0].copy())
 
 
 def _check_singular(model: _ColumnModel, curves: tuple[SingularCurve, ...]) -> None:
@@ -391,7 +463,9 @@ class _ColumnModel:
         self.arm_q_index = [model.idx_qs[j] for j in ids]
         velocity_index = [model.idx_vs[j] for j in ids]
         contiguous = velocity_index == list(range(velocity_index[0], velocity_index[0] + len(ids)))
-        self.arm_v_index = slice(velocity_index[0], velocity_index[-1] + 1) if contiguous else np.array(velocity_index)
+        self.arm_v_index = (
+            slice(velocity_index[0], velocity_index[-1] + 1) if contiguous else np.array(velocity_index)
+        )
         self.total_mass = float(robot.total_mass)
         self.arm_continuous = np.array([model.nqs[j] == 2 for j in ids])
         first = self.arm_q_index[0]
@@ -453,7 +527,9 @@ class _ColumnModel:
         model, data = self.model, self.data
         for i, row in enumerate(arm_q):
             configuration = self._configure(row)
-            com_jacobians[i] = pin.jacobianCenterOfMass(model, data, configuration, False)[:, self.arm_v_index]
+            com_jacobians[i] = pin.jacobianCenterOfMass(model, data, configuration, False)[
+                :, self.arm_v_index
+            ]
             pin.computeJointJacobians(model, data, configuration)
             jacobians[i] = data.J[:, self.arm_v_index]
             coms[i, :, 0] = data.com[0]
@@ -465,8 +541,12 @@ class _ColumnModel:
     def _kinematics(self, data, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """For arm joints 0..count-1 (0-based), in base_link: axes z_k, points P_k, and the first moment
         m*_{k-1} C*_{k-1} and mass m*_{k-1} of the bodies before each (everything minus its subtree)."""
-        axes, points, moments, masses = (np.empty((count, 3)), np.empty((count, 3)), np.empty((count, 3)),
-                                         np.empty(count))
+        axes, points, moments, masses = (
+            np.empty((count, 3)),
+            np.empty((count, 3)),
+            np.empty((count, 3)),
+            np.empty(count),
+        )
         total_mass = data.mass[0]
         total_moment = total_mass * data.com[0]
         for k in range(count):
@@ -564,7 +644,8 @@ class _ColumnModel:
         return PaperFrame(origin, axes, base_com, float(base_mass), offset)
 
     def _check_wheel(self, joint_id: int) -> None:
-        """Section 4.2's assumption that L needs (B fixed in the base): the wheel's centre of mass on its axis."""
+        """Section 4.2's assumption that L needs (B fixed in the base): each wheel's centre of mass on its
+        axis."""
         axis = self._revolute_axis(joint_id)
         com = self.model.inertias[joint_id].lever
         off_axis = float(np.linalg.norm(com - axis * (axis @ com)))
@@ -597,7 +678,11 @@ def _solve_level(model: _ColumnModel, nodes: np.ndarray, lower: float, upper: fl
     reference, reference_norm = pairs[rows, largest], norms[rows, largest]
     valid = ~np.isnan(reference_norm)
     has_reference = reference_norm > FREE_TOLERANCE * scale
-    unit = reference / np.where(has_reference, reference_norm, 1.0)[:, None]
+    # Orient the reference like the latest non-zero column, which varies continuously along a branch: a
+    # flipped reference flips (a, b, c) and so swaps the root labels.
+    latest = norms.shape[1] - 1 - np.argmax((norms > FREE_TOLERANCE * scale)[:, ::-1], axis=1)
+    orientation = np.where(np.einsum("ij,ij->i", reference, pairs[rows, latest]) < 0.0, -1.0, 1.0)
+    unit = orientation[:, None] * reference / np.where(has_reference, reference_norm, 1.0)[:, None]
     coefficients = (unit[:, None, 0] * terms[:, :, 1] - unit[:, None, 1] * terms[:, :, 0]) / scale
     reference_measure = np.sqrt(np.einsum("ij,ij->i", norms, norms)) / scale
     equation_measure = np.where(has_reference, np.abs(coefficients).max(axis=1), np.inf)
@@ -642,6 +727,11 @@ class _Family:
     def variables(self) -> list[int]:
         return [k for k, spec in enumerate(self.specs) if spec[0] == "free" and spec[2]]
 
+    @property
+    def pinned(self) -> tuple[tuple[int, float], ...]:
+        """(joint, value) of the free values not extended along: the special point the family starts at."""
+        return tuple((k, spec[1]) for k, spec in enumerate(self.specs) if spec[0] == "free" and not spec[2])
+
 
 @dataclass
 class _Sweep:
@@ -671,10 +761,14 @@ class _StratifiedChain:
         self.wire_spacing = wire
         self.depth = model.n_arm - 1  # q_1..q_{n-1}
         self.middle = (lower + upper) / 2
-        self.known: dict[tuple, list[np.ndarray]] = {}  # special points found, per (family level, level, labels)
+        self.periodic = upper - lower >= 2.0 * np.pi - 1e-9
+        """Joints spanning the whole circle, whose differences wrap."""
+        self.known: dict[tuple, list[np.ndarray]] = {}
+        """Prefixes of the points found where a joint becomes free, per (family level, level, labels)."""
 
-    def solve(self) -> list[tuple[np.ndarray, int, int, int]]:
-        """(joints (k, depth), swept joint, first free-tail joint (depth if none), dimension) per curve.
+    def solve(self) -> list[tuple]:
+        """(joints (k, depth), swept joint, first free-tail joint (depth if none), dimension, pinned) per
+        curve.
 
         Families are swept generation by generation; the candidate zeros of a generation are refined in
         increasing order of their measure, each skipped if a zero already found lies about as near as
@@ -682,7 +776,7 @@ class _StratifiedChain:
         """
         generation = [_Family(())]
         seen: set = set()
-        curves: list[tuple[np.ndarray, int, int, int]] = []
+        curves: list[tuple] = []
         tails: list[tuple[tuple, np.ndarray]] = []
         while generation:
             spawned: list[_Family] = []
@@ -694,7 +788,7 @@ class _StratifiedChain:
                     continue
                 seen.add(key)
                 sweep = self._sweep(family, anchor)
-                curves += self._curves(family, sweep)
+                curves += self._curves(family, sweep, anchor)
                 self._free_runs(family, sweep, spawned, tails)
                 candidates += self._candidates(family, sweep)
             # Shallower joints first: a zero there also shows up as near-zeros of the deeper ones.
@@ -706,14 +800,14 @@ class _StratifiedChain:
                 specs = self._refine(candidate)
                 if specs is not None:
                     known.append(self._prefix(specs))
-                    self._new_piece(specs, candidate.level, len(candidate.family.variables), spawned, tails)
+                    self._new_piece(candidate.family, specs, candidate.level, 0, spawned, tails)
             generation = spawned
         grouped: dict[tuple, list[np.ndarray]] = {}
         for group, joints in tails:
             grouped.setdefault(group, []).append(joints)
-        for (tail, dimension, parameter), points in grouped.items():
-            for chain in _chain_points(np.array(points), 2.0 * self.wire_spacing):
-                curves.append((chain, parameter, tail, dimension))
+        for (tail, dimension, parameter, pinned), points in grouped.items():
+            for chain in _chain_points(np.array(points), 2.0 * self.wire_spacing, self.periodic):
+                curves.append((chain, parameter, tail, dimension, pinned))
         return curves
 
     # -- evaluating the chain
@@ -732,7 +826,8 @@ class _StratifiedChain:
         return values[0]
 
     def _tail_start(self, prefix: np.ndarray) -> int:
-        """Joint from which every remaining joint is free at ``prefix`` (whose next joint is free), or depth."""
+        """The joint from which all remaining ones are free at ``prefix`` (whose next joint is free), else
+        depth. Tested at three values of each (``_TAIL_TEST_FRACTIONS`` of its range)."""
         k = len(prefix)
         if k + 1 == self.depth:
             return k
@@ -805,19 +900,44 @@ class _StratifiedChain:
             sweep = _concatenate(sweep, extra)
 
     def _splits(self, sweep: _Sweep) -> np.ndarray:
-        """Midpoints of the intervals to halve: a branch appears or vanishes, or moves too far."""
-        gaps = np.diff(sweep.t)
-        valid = ~np.isnan(sweep.configurations).any(axis=2)
-        moved = np.linalg.norm(np.diff(sweep.configurations, axis=0), axis=2)
+        """Midpoints of the intervals to halve: a branch moves more than ``max_step`` in joint space, or a
+        solution at one end has no solution within ``max_step`` at the other end while it is neither at
+        a joint limit (a branch leaving the range) nor next to another solution (a fold)."""
+        configurations = sweep.configurations
+        first, second = configurations[:-1], configurations[1:]
+        valid = ~np.isnan(configurations).any(axis=2)
         with np.errstate(invalid="ignore"):
+            moved = np.linalg.norm(_difference(second, first, self.periodic), axis=2)
             too_far = np.nan_to_num(moved, nan=0.0).max(axis=1, initial=0.0) > self.max_step
-        changed = (valid[1:] != valid[:-1]).any(axis=1) & (gaps > self.max_step / 4)
-        split = (too_far | changed) & (gaps > MIN_PARAMETER_STEP)
+            unmatched = np.zeros(len(first), dtype=bool)
+            changed = np.flatnonzero((valid[1:] != valid[:-1]).any(axis=1))  # only there can one be orphaned
+            across = self._close(first[changed, :, None], second[changed, None, :])
+            unmatched[changed] = self._orphans(first[changed], across.any(axis=2)) | self._orphans(
+                second[changed], across.any(axis=1)
+            )
+        split = (too_far | unmatched) & (np.diff(sweep.t) > MIN_PARAMETER_STEP)
         return (sweep.t[:-1][split] + sweep.t[1:][split]) / 2
 
-    def _curves(self, family: _Family, sweep: _Sweep) -> list[tuple[np.ndarray, int, int, int]]:
+    def _close(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """Whether solutions are within ``max_step`` of each other (False where either is missing)."""
+        distance = np.linalg.norm(_difference(first, second, self.periodic), axis=-1)
+        return np.nan_to_num(distance, nan=np.inf) <= self.max_step
+
+    def _orphans(self, solutions: np.ndarray, matched: np.ndarray) -> np.ndarray:
+        """Per interval end (I, P, d): whether a solution is unmatched, not at a limit and alone."""
+        valid = ~np.isnan(solutions).any(axis=2)
+        at_limit = ((solutions - self.lower < self.max_step) | (self.upper - solutions < self.max_step)).any(
+            axis=2
+        )
+        neighbours = self._close(solutions[:, :, None], solutions[:, None, :])
+        alone = neighbours.sum(axis=2) <= 1  # itself only
+        return (valid & ~matched & ~at_limit & alone).any(axis=1)
+
+    def _curves(self, family: _Family, sweep: _Sweep, anchor: np.ndarray) -> list[tuple]:
         """Each label path's runs of consecutive solutions, fold partners (paths differing in one label)
-        joined where their ends meet."""
+        joined where their ends meet. Where a branch still jumps between samples closer than
+        ``MIN_PARAMETER_STEP`` (it runs almost along another joint), the jump is bridged by
+        :meth:`_bridge`."""
         base = 1 + len(family.variables)
         runs = []
         for path in range(sweep.configurations.shape[1]):
@@ -825,21 +945,79 @@ class _StratifiedChain:
             tails = sweep.tails[:, path]
             valid = ~np.isnan(points).any(axis=1)
             with np.errstate(invalid="ignore"):
-                jump = np.linalg.norm(np.diff(points, axis=0), axis=1) > self.max_step
+                jump = (
+                    np.linalg.norm(_difference(points[1:], points[:-1], self.periodic), axis=1)
+                    > self.max_step
+                )
             breaks = np.flatnonzero(~valid[1:] | ~valid[:-1] | (tails[1:] != tails[:-1]) | jump)
+            pieces = []
             for start, end in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, len(points)], strict=True):
-                if valid[start]:
-                    tail = int(tails[start])
-                    runs.append((points[start:end], path, tail, base + self.depth - tail))
+                if not valid[start]:
+                    continue
+                bridge = None
+                if pieces and pieces[-1][1] == start and jump[start - 1] and tails[start] == self.depth:
+                    if sweep.t[start] - sweep.t[start - 1] <= 2.0 * MIN_PARAMETER_STEP:
+                        bridge = self._bridge(family, anchor, points[start - 1], points[start])
+                if bridge is not None:
+                    pieces[-1] = (np.concatenate([pieces[-1][0], bridge, points[start:end]]), end)
+                else:
+                    pieces.append((points[start:end], end))
+            for piece, end in pieces:
+                tail = int(tails[end - 1])
+                runs.append((piece, path, tail, base + self.depth - tail))
 
         def fold_partners(first, second) -> bool:
             differ = first[1] ^ second[1]
             return first[2:] == second[2:] and differ != 0 and differ & (differ - 1) == 0
 
         return [
-            (points, family.level, tail, dimension)
-            for points, _, tail, dimension in _join_ends(runs, self.max_step, fold_partners)
+            (points, family.level, tail, dimension, family.pinned)
+            for points, _, tail, dimension in _join_ends(runs, self.max_step, fold_partners, self.periodic)
         ]
+
+    def _bridge(self, family: _Family, anchor: np.ndarray, first: np.ndarray, last: np.ndarray):
+        """Points of the singular set between two configurations of one branch that the sweep cannot
+        separate: the joint that changes most is stepped from ``first`` to ``last`` and the others
+        solved from the chain's equations (12) (least squares from the previous point). None if a step
+        fails to land on the set or strays more than ``max_step``."""
+        k = family.level
+        change = _difference(last, first, self.periodic)
+        moving = k + int(np.argmax(np.abs(change[k:])))
+        steps = math.ceil(abs(change[moving]) / (0.5 * self.max_step))
+        others = [j for j in range(k, self.depth) if j != moving]
+        lower, upper = self.lower[others], self.upper[others]
+        current = first.copy()
+        bridge = []
+
+        def equations(x: np.ndarray, fixed: float) -> np.ndarray:
+            point = current.copy()
+            point[others] = x
+            point[moving] = fixed
+            residuals = []
+            for j in range(k + 1, self.depth):
+                a, b, c = self._level(point[None, :j]).coefficients[0]
+                residuals.append(a + b * math.cos(point[j]) + c * math.sin(point[j]))
+            return np.array(residuals)
+
+        for step in range(1, steps):
+            fixed = first[moving] + change[moving] * step / steps
+            guess = np.clip(current[others] + change[others] / steps, lower, upper)
+            solution = least_squares(
+                equations, guess, bounds=(lower, upper), args=(fixed,), xtol=1e-14, max_nfev=30
+            )
+            point = current.copy()
+            point[others] = solution.x
+            point[moving] = fixed
+            if (
+                np.abs(solution.fun).max() > 1e3 * FREE_TOLERANCE
+                or np.linalg.norm(_difference(point, current, self.periodic)) > self.max_step
+            ):
+                return None
+            bridge.append(point)
+            current = point
+        if np.linalg.norm(_difference(last, current, self.periodic)) > self.max_step:
+            return None
+        return np.array(bridge).reshape(-1, self.depth)
 
     def _already_found(self, candidate: _Candidate) -> bool:
         """Whether a found zero of this node, or of a shallower node on its path, lies within about the
@@ -849,7 +1027,10 @@ class _StratifiedChain:
         for level in range(family.level + 1, candidate.level + 1):
             group = (family.level, level, candidate.labels[: level - family.level - 1])
             for point in self.known.get(group, ()):
-                if np.linalg.norm(candidate.prefix[:level] - point) <= reach:
+                if (
+                    np.linalg.norm(_difference(candidate.prefix[:level], point, self.periodic[:level]))
+                    <= reach
+                ):
                     return True
         return False
 
@@ -873,47 +1054,46 @@ class _StratifiedChain:
                     if along and not sweep.wire[i]:
                         continue
                     specs = (*family.specs, ("free", float(sweep.t[i]), along), *labels)
-                    extent = len(family.variables) + along
-                    self._new_piece(specs if along else _pinned(specs), level, extent, spawned, tails)
+                    self._new_piece(family, specs if along else _pinned(specs), level, along, spawned, tails)
 
-    def _new_piece(self, specs, level: int, extent: int, spawned: list, tails: list) -> None:
-        """A point where joint ``level`` is free, extending along ``extent`` coordinates: a free tail to
-        report, or a new family to sweep."""
+    def _new_piece(self, family: _Family, specs, level: int, along: bool, spawned: list, tails: list) -> None:
+        """A point of ``family`` where joint ``level`` is free (all along the sweep if ``along``): a free
+        tail to report, or a new family to sweep. A free tail point found in a family extends along the
+        family's free coordinates (and the sweep too if ``along``)."""
         prefix = self._prefix(specs)
         if prefix is None:
             return
         if self._tail_start(prefix) == level:
             joints = np.concatenate([prefix, self.middle[level:]])
-            variables = [k for k, spec in enumerate(specs) if spec[0] == "free" and spec[2]]
-            parameter = variables[-1] if variables else level
-            tails.append(((level, extent + self.depth - level, parameter), joints))
+            extent = len(family.variables) + along
+            parameter = family.variables[-1] if family.variables else family.level
+            tails.append(((level, extent + self.depth - level, parameter, family.pinned), joints))
         else:
             spawned.append(_Family(specs))
 
     def _candidates(self, family: _Family, sweep: _Sweep) -> list[_Candidate]:
         """Interior local minima of each node's measure low enough to hide a zero nearby: below its slope
-        times the distance to the next wire (families with free coordinates) or to the neighbouring
-        samples (curves)."""
+        (over one and two ``max_step`` either side) times the distance to the next wire (families with
+        free coordinates) or ``max_step`` (curves)."""
         found = []
-        t = np.pad(sweep.t, 4, mode="edge")
+        reach = self.wire_spacing if family.variables else self.max_step
         for node in range(sweep.measure.shape[1]):
             measure = np.where(sweep.free[:, node], np.nan, sweep.measure[:, node])
-            padded = np.pad(measure, 4, constant_values=np.nan)
-            before, after = padded[3:-5], padded[5:-3]
+            if self.periodic[family.level]:  # the sweep's two ends are one configuration
+                padded = np.concatenate([measure[-2:-1], measure, measure[1:2]])
+            else:
+                padded = np.pad(measure, 1, constant_values=np.nan)
             with np.errstate(invalid="ignore"):
-                minimum = (measure <= before) & (measure <= after)  # False next to a gap or an end
+                minimum = (measure <= padded[:-2]) & (measure <= padded[2:])  # False next to a gap or an end
             if not minimum.any():
                 continue
+            finite = np.isfinite(measure)
             slope = np.zeros(len(measure))
-            for offset in (-4, -3, -2, -1, 1, 2, 3, 4):
-                other = padded[4 + offset : 4 + offset + len(measure)]
-                run = np.abs(t[4 + offset : 4 + offset + len(measure)] - sweep.t)
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    slope = np.fmax(slope, np.where(run > 0, np.abs(other - measure) / run, np.nan))
-            if family.variables:
-                reach = np.full(len(measure), self.wire_spacing)
-            else:
-                reach = np.maximum(np.abs(t[5:-3] - sweep.t), np.abs(t[3:-5] - sweep.t))
+            for offset in (-2.0, -1.0, 1.0, 2.0):
+                shifted = np.interp(sweep.t + offset * self.max_step, sweep.t[finite], measure[finite])
+                slope = np.maximum(
+                    slope, np.abs(shifted - np.nan_to_num(measure)) / (abs(offset) * self.max_step)
+                )
             level, labels, path = self._node_labels(family, node)
             for i in np.flatnonzero(minimum & (measure <= slope * reach)):
                 found.append(
@@ -931,55 +1111,56 @@ class _StratifiedChain:
         return found
 
     def _refine(self, candidate: _Candidate) -> tuple[_Spec, ...] | None:
-        """Least squares for a zero of a node's measure near a candidate: first along the sweep alone
-        (a special curve crossing it), then with the family's free coordinates too (an isolated point
-        beside it). The specs (all pinned) of the point where joint ``level`` is free, or None."""
-        family, level, labels = candidate.family, candidate.level, candidate.labels
+        """Least squares for a point near a candidate where joint ``level`` is free: the unknowns are the
+        family's free coordinates, its swept joint and the roots between it and ``level``; the residuals
+        are the chain's equations (12) for those roots and the vanishing measure at ``level`` (the
+        reference columns, or a, b, c). Solving for the roots too, rather than following their labels,
+        keeps it well conditioned where the curve is steep in the swept joint. The pinned specs of the
+        point found, or None."""
+        family, level = candidate.family, candidate.level
         variables = family.variables
-        size = 2 * level if candidate.kind == _REFERENCE_VANISHES else 3
+        k = family.level
+        indices = [*variables, *range(k, level)]
+        lower, upper = self.lower[indices], self.upper[indices]
+        margin = 1e-9 * (upper - lower)
+        start = np.clip(
+            np.concatenate([[family.specs[i][1] for i in variables], candidate.prefix[k:level]]),
+            lower + margin,
+            upper - margin,
+        )
+        size = (level - k - 1) + (2 * level if candidate.kind == _REFERENCE_VANISHES else 3)
 
-        def specs_at(x: np.ndarray) -> tuple[_Spec, ...]:
+        def point_at(x: np.ndarray) -> np.ndarray | None:
             specs = list(family.specs)
-            for k, value in zip(variables, x[:-1], strict=False):
-                specs[k] = ("free", float(value), False)
-            return _pinned((*specs, ("free", float(x[-1]), False), *labels))
+            for i, value in zip(variables, x, strict=False):
+                specs[i] = ("free", float(value), False)
+            anchor = self._prefix(tuple(specs))
+            return None if anchor is None else np.concatenate([anchor, x[len(variables) :]])
 
         def residual(x: np.ndarray) -> np.ndarray:
-            prefix = self._prefix(specs_at(x))
+            prefix = point_at(x)
             if prefix is None:
                 return np.ones(size)
-            result = self._level(prefix[None, :])
+            equations = []
+            for j in range(k + 1, level):  # eq. (12) for the roots between the swept joint and ``level``
+                a, b, c = self._level(prefix[None, :j]).coefficients[0]
+                equations.append(a + b * math.cos(prefix[j]) + c * math.sin(prefix[j]))
+            result = self._level(prefix[None, :level])
             if candidate.kind == _REFERENCE_VANISHES:
-                return result.pairs[0].ravel() / self.model.column_scale
-            return result.coefficients[0]
+                vanishing = result.pairs[0].ravel() / self.model.column_scale
+            else:
+                vanishing = result.coefficients[0]
+            return np.concatenate([equations, vanishing])
 
-        coordinates = np.array([family.specs[k][1] for k in variables])
-        t = candidate.t
-        for vary_coordinates in (False, True) if variables else (False,):
-            indices = [*variables, family.level] if vary_coordinates else [family.level]
-            lower, upper = self.lower[indices], self.upper[indices]
-            margin = 1e-9 * (upper - lower)
-            start = np.clip(np.append(coordinates, t) if vary_coordinates else np.array([t]), lower + margin, upper - margin)
-
-            def full(x: np.ndarray, vary: bool = vary_coordinates) -> np.ndarray:
-                return x if vary else np.append(coordinates, x)
-
-            solution = least_squares(
-                lambda x, full=full: residual(full(x)),
-                start,
-                bounds=(lower, upper),
-                xtol=1e-15,
-                ftol=1e-15,
-                gtol=1e-15,
-                max_nfev=40,
-            )
-            x = full(solution.x)
-            specs = specs_at(x)
-            prefix = self._prefix(specs)
-            if prefix is not None and self._level(prefix[None, :]).free[0]:
-                return specs
-            coordinates, t = x[:-1], float(x[-1])
-        return None
+        solution = least_squares(
+            residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=60
+        )
+        prefix = point_at(solution.x)
+        if prefix is None or not self._level(prefix[None, :]).free[0]:
+            return None
+        if np.abs(residual(solution.x)[: level - k - 1]).max(initial=0.0) > FREE_TOLERANCE:
+            return None  # not on the singular set of the joints before ``level``
+        return tuple(("free", float(value), False) for value in prefix)
 
 
 @dataclass(frozen=True)
@@ -1037,14 +1218,19 @@ def _concatenate(first: _Sweep, second: _Sweep) -> _Sweep:
     )
 
 
-def _join_ends(curves: list[tuple], reach: float, joinable) -> list[tuple]:
+def _difference(a: np.ndarray, b: np.ndarray, periodic: np.ndarray) -> np.ndarray:
+    """a - b in joint space, wrapped into [-pi, pi) along the joints that span the whole circle."""
+    return np.where(periodic, np.mod(a - b + np.pi, 2.0 * np.pi) - np.pi, a - b)
+
+
+def _join_ends(curves: list[tuple], reach: float, joinable, periodic: np.ndarray) -> list[tuple]:
     """Join curves (tuples whose first item is the (k, d) points) whose ends are closer than ``reach`` and
     for which ``joinable(first, second)`` holds, nearest ends first."""
     curves = list(curves)
     while len(curves) > 1:
         ends = np.array([curve[0][side] for curve in curves for side in (0, -1)])
         owner = np.repeat(np.arange(len(curves)), 2)
-        distance = np.linalg.norm(ends[:, None] - ends[None, :], axis=2)
+        distance = np.linalg.norm(_difference(ends[:, None], ends[None, :], periodic), axis=2)
         distance[owner[:, None] == owner[None, :]] = np.inf
         while True:
             a, b = np.unravel_index(np.argmin(distance), distance.shape)
@@ -1061,8 +1247,7 @@ def _join_ends(curves: list[tuple], reach: float, joinable) -> list[tuple]:
     return curves
 
 
-def _chain_points(points: np.ndarray, reach: float) -> list[np.ndarray]:
+def _chain_points(points: np.ndarray, reach: float, periodic: np.ndarray) -> list[np.ndarray]:
     """Order isolated points into polylines by joining nearest ends closer than ``reach``."""
-    return [
-        curve[0] for curve in _join_ends([(point[None, :],) for point in points], reach, lambda a, b: True)
-    ]
+    curves = [(point[None, :],) for point in points]
+    return [curve[0] for curve in _join_ends(curves, reach, lambda first, second: True, periodic)]

@@ -59,7 +59,8 @@ def write_bag(directory) -> dict[str, list[int]]:
 
 
 class Listener:
-    """Subscriptions on this process's node; each arrival kept as (value or clock ns, monotonic s)."""
+    """Subscriptions on this process's node; each message kept as (value, its publish time in s) or, on
+    /clock, (clock ns, monotonic s of arrival)."""
 
     def __init__(self, node, topics):
         self.node = node
@@ -72,7 +73,10 @@ class Listener:
         ]
 
     def _on_value(self, topic):
-        return lambda message: self.heard[topic].append((message.data, time.monotonic()))
+        # The player's timing is when it publishes: the DDS source timestamp. Arrival times would add
+        # delivery's own jitter, such as the burst in which a reliable reader that matched the player's
+        # writer a moment after the writer matched it receives the first messages again.
+        return lambda message, info: self.heard[topic].append((message.data, info["source_timestamp"] * 1e-9))
 
     def _on_clock(self, message):
         self.heard["/clock"].append((message.clock.sec * 10**9 + message.clock.nanosec, time.monotonic()))

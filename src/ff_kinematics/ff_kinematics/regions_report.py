@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import least_squares
 
 from ff_kinematics.robot import FreeFloatingRobot
 from ff_kinematics.singular_regions import (
@@ -32,18 +32,30 @@ BORDER_FRACTION = 0.95
 """A traced point counts as near the workspace border beyond this fraction of the maximum reach."""
 
 
-def pieces(regions: SingularRegions) -> list[dict]:
-    """Per piece of the singular set (curves sharing ``pinned`` joints): curves, points, dimensions,
-    Cartesian length of its curves and the bounding box of its points (base_link)."""
+def _pieces(regions: SingularRegions) -> dict[tuple, list]:
     grouped: dict[tuple, list] = {}
     for curve in regions.curves:
         grouped.setdefault(tuple((name, round(value, 6)) for name, value in curve.pinned), []).append(curve)
+    return grouped
+
+
+def _piece_points(regions: SingularRegions) -> dict[tuple, np.ndarray]:
+    return {pinned: np.concatenate([c.points for c in curves]) for pinned, curves in _pieces(regions).items()}
+
+
+def _piece_label(pinned: tuple) -> str:
+    return ", ".join(f"{name}={value + 0.0:+.3f}" for name, value in pinned) or "none"
+
+
+def pieces(regions: SingularRegions) -> list[dict]:
+    """Per piece of the singular set (curves sharing ``pinned`` joints): curves, points, dimensions,
+    Cartesian length of its curves and the bounding box of its points (base_link)."""
     rows = []
-    for pinned, curves in grouped.items():
+    for pinned, curves in _pieces(regions).items():
         points = np.concatenate([curve.points for curve in curves])
         rows.append(
             {
-                "pinned": ", ".join(f"{name}={value:+.3f}" for name, value in pinned) or "none",
+                "pinned": _piece_label(pinned),
                 "curves": len(curves),
                 "points": len(points),
                 "dimensions": sorted({curve.dimension for curve in curves}),
@@ -73,7 +85,8 @@ def reach(robot: FreeFloatingRobot, regions: SingularRegions, samples: int, rng:
     The reach of a traced point is its distance from the shoulder (the origin of the second arm joint,
     the centre of the S-R-S shoulder) over the largest such distance of ``samples`` random configurations
     within the limits. Reported: the shares of region points and of random configurations beyond
-    ``BORDER_FRACTION`` of the maximum reach, and the quartiles of the region points' reach.
+    ``BORDER_FRACTION`` of the maximum reach, and the quartiles of the region points' reach, overall and
+    per piece (as in :func:`pieces`).
     """
     shoulder_joint = robot.arm_joint_names[1]
     shoulder = robot.frame_pose(shoulder_joint, np.zeros(robot.n), IDENTITY_POSE)[:3]
@@ -87,6 +100,14 @@ def reach(robot: FreeFloatingRobot, regions: SingularRegions, samples: int, rng:
         "region_points_near_border": float(np.mean(region_reach >= BORDER_FRACTION * top)),
         "random_points_near_border": float(np.mean(random_reach >= BORDER_FRACTION * top)),
         "region_reach_quartiles": (np.percentile(region_reach, [25, 50, 75]) / top).round(3).tolist(),
+        "piece_reach_quartiles": {
+            _piece_label(pinned): (
+                np.percentile(np.linalg.norm(points - shoulder, axis=1), [0, 25, 50, 75, 100]) / top
+            )
+            .round(3)
+            .tolist()
+            for pinned, points in _piece_points(regions).items()
+        },
     }
 
 
@@ -174,39 +195,53 @@ def full_singularities(
 ) -> dict:
     """What L's regions cover of J*'s singular set (the point for a robot without wheels).
 
-    From ``starts`` random configurations, minimise sigma_min / sigma_max of J* at the last joint's point
-    (section 3) within the limits; of the minima below ``SINGULARITY_TOLERANCE`` (J*-singular), report
-    the share that are also L-singular (on the regions) and the quartiles of their traced point's
-    distance to the regions.
+    From ``starts`` random configurations, least squares on (q, u) for J*(q)^T u = 0 with |u| = 1 (J* at
+    the last joint's point, section 3): its zeros are exactly the configurations where J* loses rank.
+    Of those reached (sigma_min / sigma_max below ``SINGULARITY_TOLERANCE``), report how many are also
+    L-singular (on the regions), how many have a rank-deficient angular part (3 x n rows of J*), and the
+    quartiles and maximum of their traced point's distance to the regions.
     """
     n_arm = len(robot.arm_joint_names)
-    bounds = [
-        (max(lo, -math.pi), min(hi, math.pi))
-        for lo, hi in zip(robot.lower[:n_arm], robot.upper[:n_arm], strict=True)
-    ]
-    point = robot.last_joint_point
+    lower = np.maximum(robot.lower[:n_arm], -math.pi)
+    upper = np.minimum(robot.upper[:n_arm], math.pi)
     extra = np.zeros(robot.n - n_arm)
+    point = robot.last_joint_point
 
-    def ratio(arm_q: np.ndarray) -> float:
-        values = np.linalg.svd(
-            robot.generalized_jacobian(np.concatenate([arm_q, extra]), IDENTITY_POSE, point), compute_uv=False
-        )
-        return float(values[-1] / values[0])
+    def jacobian(arm_q: np.ndarray) -> np.ndarray:
+        return robot.generalized_jacobian(np.concatenate([arm_q, extra]), IDENTITY_POSE, point)
 
-    singular, on_regions, distances = 0, 0, []
+    def residual(z: np.ndarray) -> np.ndarray:
+        u = z[n_arm:]
+        return np.concatenate([jacobian(z[:n_arm]).T @ u, [u @ u - 1.0]])
+
+    singular, on_regions, angular, distances = 0, 0, 0, []
     for q in random_configurations(robot, starts, rng):
-        result = minimize(lambda x: ratio(x) ** 2, q[:n_arm], method="L-BFGS-B", bounds=bounds)
-        if math.sqrt(result.fun) > SINGULARITY_TOLERANCE:
+        left = np.linalg.svd(jacobian(q[:n_arm]))[0][:, -1]
+        solution = least_squares(
+            residual,
+            np.concatenate([q[:n_arm], left]),
+            bounds=(np.concatenate([lower, -np.full(6, 2.0)]), np.concatenate([upper, np.full(6, 2.0)])),
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+            max_nfev=300,
+        )
+        values = np.linalg.svd(jacobian(solution.x[:n_arm]), compute_uv=False)
+        if values[-1] > SINGULARITY_TOLERANCE * values[0]:
             continue
         singular += 1
-        full = np.concatenate([result.x, extra])
+        angular_values = np.linalg.svd(jacobian(solution.x[:n_arm])[3:], compute_uv=False)
+        angular += angular_values[-1] <= SINGULARITY_TOLERANCE * angular_values[0]
+        full = np.concatenate([solution.x[:n_arm], extra])
         on_regions += singularity_ratio(robot, full) <= SINGULARITY_TOLERANCE
         distances.append(distance_to_singular_regions(regions, axis_point(robot, full)))
     return {
         "starts": starts,
         "j_star_singular": singular,
         "also_l_singular": int(on_regions),
+        "angular_part_singular": int(angular),
         "distance_quartiles_m": np.percentile(distances, [25, 50, 75]).round(3).tolist() if distances else [],
+        "distance_max_m": float(max(distances, default=math.nan)),
     }
 
 

@@ -118,10 +118,9 @@ class SingularCurve:
     ``joints`` (k, n - 1): q_1..q_{n-1} along the curve (q_n is free, section 3); ``points`` (k, 3): the
     matching :func:`axis_point` positions in ``base_link``. ``parameter`` names the joint swept along the
     curve. ``free_joints`` are joints that may take any value in their range without leaving the
-    singular set (their column in ``joints`` holds the mid-range value; ``points`` do not depend on them
-    when they follow the point's link). ``dimension`` is that of the piece of the singular set the curve
-    belongs to (in q_1..q_{n-1}): 1 for a curve proper, 2 for one wire of a surface, and so on.
-    The dimension counts ``free_joints``.
+    singular set (their column in ``joints``, and ``points``, hold their mid-range value). ``dimension``
+    is that of the piece of the singular set the curve belongs to (in q_1..q_{n-1}, counting
+    ``free_joints``): 1 for a curve proper, 2 for one wire of a surface, and so on.
     """
 
     joints: np.ndarray
@@ -788,7 +787,7 @@ class _StratifiedChain:
                     continue
                 seen.add(key)
                 sweep = self._sweep(family, anchor)
-                curves += self._curves(family, sweep, anchor)
+                curves += self._curves(family, sweep)
                 self._free_runs(family, sweep, spawned, tails)
                 candidates += self._candidates(family, sweep)
             # Shallower joints first: a zero there also shows up as near-zeros of the deeper ones.
@@ -933,11 +932,9 @@ class _StratifiedChain:
         alone = neighbours.sum(axis=2) <= 1  # itself only
         return (valid & ~matched & ~at_limit & alone).any(axis=1)
 
-    def _curves(self, family: _Family, sweep: _Sweep, anchor: np.ndarray) -> list[tuple]:
+    def _curves(self, family: _Family, sweep: _Sweep) -> list[tuple]:
         """Each label path's runs of consecutive solutions, fold partners (paths differing in one label)
-        joined where their ends meet. Where a branch still jumps between samples closer than
-        ``MIN_PARAMETER_STEP`` (it runs almost along another joint), the jump is bridged by
-        :meth:`_bridge`."""
+        joined where their ends meet."""
         base = 1 + len(family.variables)
         runs = []
         for path in range(sweep.configurations.shape[1]):
@@ -950,21 +947,10 @@ class _StratifiedChain:
                     > self.max_step
                 )
             breaks = np.flatnonzero(~valid[1:] | ~valid[:-1] | (tails[1:] != tails[:-1]) | jump)
-            pieces = []
             for start, end in zip(np.r_[0, breaks + 1], np.r_[breaks + 1, len(points)], strict=True):
-                if not valid[start]:
-                    continue
-                bridge = None
-                if pieces and pieces[-1][1] == start and jump[start - 1] and tails[start] == self.depth:
-                    if sweep.t[start] - sweep.t[start - 1] <= 2.0 * MIN_PARAMETER_STEP:
-                        bridge = self._bridge(family, anchor, points[start - 1], points[start])
-                if bridge is not None:
-                    pieces[-1] = (np.concatenate([pieces[-1][0], bridge, points[start:end]]), end)
-                else:
-                    pieces.append((points[start:end], end))
-            for piece, end in pieces:
-                tail = int(tails[end - 1])
-                runs.append((piece, path, tail, base + self.depth - tail))
+                if valid[start]:
+                    tail = int(tails[start])
+                    runs.append((points[start:end], path, tail, base + self.depth - tail))
 
         def fold_partners(first, second) -> bool:
             differ = first[1] ^ second[1]
@@ -974,50 +960,6 @@ class _StratifiedChain:
             (points, family.level, tail, dimension, family.pinned)
             for points, _, tail, dimension in _join_ends(runs, self.max_step, fold_partners, self.periodic)
         ]
-
-    def _bridge(self, family: _Family, anchor: np.ndarray, first: np.ndarray, last: np.ndarray):
-        """Points of the singular set between two configurations of one branch that the sweep cannot
-        separate: the joint that changes most is stepped from ``first`` to ``last`` and the others
-        solved from the chain's equations (12) (least squares from the previous point). None if a step
-        fails to land on the set or strays more than ``max_step``."""
-        k = family.level
-        change = _difference(last, first, self.periodic)
-        moving = k + int(np.argmax(np.abs(change[k:])))
-        steps = math.ceil(abs(change[moving]) / (0.5 * self.max_step))
-        others = [j for j in range(k, self.depth) if j != moving]
-        lower, upper = self.lower[others], self.upper[others]
-        current = first.copy()
-        bridge = []
-
-        def equations(x: np.ndarray, fixed: float) -> np.ndarray:
-            point = current.copy()
-            point[others] = x
-            point[moving] = fixed
-            residuals = []
-            for j in range(k + 1, self.depth):
-                a, b, c = self._level(point[None, :j]).coefficients[0]
-                residuals.append(a + b * math.cos(point[j]) + c * math.sin(point[j]))
-            return np.array(residuals)
-
-        for step in range(1, steps):
-            fixed = first[moving] + change[moving] * step / steps
-            guess = np.clip(current[others] + change[others] / steps, lower, upper)
-            solution = least_squares(
-                equations, guess, bounds=(lower, upper), args=(fixed,), xtol=1e-14, max_nfev=30
-            )
-            point = current.copy()
-            point[others] = solution.x
-            point[moving] = fixed
-            if (
-                np.abs(solution.fun).max() > 1e3 * FREE_TOLERANCE
-                or np.linalg.norm(_difference(point, current, self.periodic)) > self.max_step
-            ):
-                return None
-            bridge.append(point)
-            current = point
-        if np.linalg.norm(_difference(last, current, self.periodic)) > self.max_step:
-            return None
-        return np.array(bridge).reshape(-1, self.depth)
 
     def _already_found(self, candidate: _Candidate) -> bool:
         """Whether a found zero of this node, or of a shallower node on its path, lies within about the

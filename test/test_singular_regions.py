@@ -242,6 +242,51 @@ def test_distance_is_the_brute_force_distance_to_the_densely_sampled_polylines(r
     assert distance_to_singular_regions(regions, on_curve) == 0.0
 
 
+# ------------------------------------------------------------------- a generic arm: the paper's case
+def generic_arm() -> FreeFloatingRobot:
+    """tecsas_rw with every link's centre of mass off its axis, joints offset and three axes tilted: no
+    spherical shoulder or wrist, so (12) fixes every joint and the singular set is made of curves."""
+    xml = reference_urdf("tecsas_rw")
+    coms = {"link1": "0.08 0.05 0.15", "link2": "0.06 -0.05 0.25", "link3": "-0.05 0.07 0.25"}
+    coms |= {"link4": "0.05 0.05 0.25", "link5": "0.06 -0.04 0.25", "link6": "0.05 0.03 0.075"}
+    for link, xyz in coms.items():
+        xml, count = re.subn(
+            rf'(<link name="{link}">\s*<inertial>\s*<origin xyz=")[^"]*', rf"\g<1>{xyz}", xml
+        )
+        assert count == 1
+    joints = {
+        "joint2": ("0.0 0.94 0.34", "0.12 0.0 0.3"),
+        "joint3": ("0.0 0.0 1.0", "0.0 0.1 0.5"),
+        "joint4": ("0.3 0.95 0.0", "0.1 0.0 0.5"),
+        "joint5": ("0.0 0.0 1.0", "0.0 -0.08 0.5"),
+        "joint6": ("0.2 0.98 0.0", "0.07 0.0 0.5"),
+        "joint7": ("0.0 0.0 1.0", "0.0 0.06 0.15"),
+    }
+    for joint, (axis, origin) in joints.items():
+        for tag, value in (("origin", origin), ("axis", axis)):
+            pattern = rf'(<joint name="{joint}" type="revolute">(?:(?!</joint>).)*?<{tag} xyz=")[^"]*'
+            xml, count = re.subn(pattern, rf"\g<1>{value}", xml, flags=re.S)
+            assert count == 1
+    return FreeFloatingRobot.from_urdf_string(xml)
+
+
+def test_generic_arm_has_singular_curves_near_every_independently_found_singularity():
+    robot = generic_arm()
+    regions = singular_regions(robot)
+    assert regions.curves and all(curve.dimension == 1 for curve in regions.curves)
+    for curve in regions.curves:
+        for joints in curve.joints[::10]:
+            assert ratio(com_point_jacobian(robot, np.concatenate([joints, np.zeros(4)]))[:3]) < SINGULAR
+    found = independent_singular_configurations(robot, 30, np.random.default_rng(RNG_SEED))
+    assert len(found) >= 8
+    # Known limit (docs/singular_regions.md): a branch running almost along one joint may be missed in joint
+    # space (2 of 44 in a larger run) while staying within centimetres in Cartesian space.
+    distances = np.array([joint_distance(regions, q[: ARM - 1]) for q in found])
+    assert np.mean(distances <= regions.max_step) >= 0.9
+    for q in found:
+        assert distance_to_singular_regions(regions, axis_point(robot, q)) <= 0.05
+
+
 # ----------------------------------------------------------------------------------------- bad input
 def modified_reference(pattern: str, replacement: str) -> str:
     xml, count = re.subn(pattern, replacement, reference_urdf("tecsas_rw"), flags=re.S)

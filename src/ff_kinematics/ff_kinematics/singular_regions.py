@@ -891,43 +891,46 @@ class _StratifiedChain:
         while True:
             order = np.argsort(sweep.t)
             sweep = _take(sweep, order)
-            middles = self._splits(sweep)
+            middles = self._splits(sweep, family.level)
             if not len(middles):
                 return sweep
             extra = self._solve_at(family, anchor, middles)
             extra.wire = np.zeros(len(middles), dtype=bool)
             sweep = _concatenate(sweep, extra)
 
-    def _splits(self, sweep: _Sweep) -> np.ndarray:
-        """Midpoints of the intervals to halve: a branch moves more than ``max_step`` in joint space, or a
-        solution at one end has no solution within ``max_step`` at the other end while it is neither at
-        a joint limit (a branch leaving the range) nor next to another solution (a fold)."""
+    def _splits(self, sweep: _Sweep, level: int) -> np.ndarray:
+        """Midpoints of the intervals to halve: a branch moves more than ``max_step`` in joint space, or,
+        at any depth of the chain, a partial solution (a node) at one end has none within ``max_step``
+        at the other end while it is neither at a joint limit (a branch leaving the range) nor next to
+        another one (a fold). Checking every depth catches a deeper root that exists only between two
+        samples."""
         configurations = sweep.configurations
         first, second = configurations[:-1], configurations[1:]
-        valid = ~np.isnan(configurations).any(axis=2)
         with np.errstate(invalid="ignore"):
             moved = np.linalg.norm(_difference(second, first, self.periodic), axis=2)
-            too_far = np.nan_to_num(moved, nan=0.0).max(axis=1, initial=0.0) > self.max_step
-            unmatched = np.zeros(len(first), dtype=bool)
-            changed = np.flatnonzero((valid[1:] != valid[:-1]).any(axis=1))  # only there can one be orphaned
-            across = self._close(first[changed, :, None], second[changed, None, :])
-            unmatched[changed] = self._orphans(first[changed], across.any(axis=2)) | self._orphans(
-                second[changed], across.any(axis=1)
-            )
-        split = (too_far | unmatched) & (np.diff(sweep.t) > MIN_PARAMETER_STEP)
+            split = np.nan_to_num(moved, nan=0.0).max(axis=1, initial=0.0) > self.max_step
+            paths = configurations.shape[1]
+            for depth in range(self.depth - level - 1):
+                # The nodes at this depth: one path in every 2^(levels below), cut after the node's joint.
+                nodes = configurations[:, :: paths >> (depth + 1), : level + 2 + depth]
+                valid = ~np.isnan(nodes).any(axis=2)
+                changed = np.flatnonzero((valid[1:] != valid[:-1]).any(axis=1) & ~split)
+                across = self._close(nodes[:-1][changed, :, None], nodes[1:][changed, None, :])
+                split[changed] |= self._orphans(nodes[:-1][changed], across.any(axis=2))
+                split[changed] |= self._orphans(nodes[1:][changed], across.any(axis=1))
+        split &= np.diff(sweep.t) > MIN_PARAMETER_STEP
         return (sweep.t[:-1][split] + sweep.t[1:][split]) / 2
 
     def _close(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
-        """Whether solutions are within ``max_step`` of each other (False where either is missing)."""
-        distance = np.linalg.norm(_difference(first, second, self.periodic), axis=-1)
+        """Whether (partial) solutions are within ``max_step`` of each other (False where one is missing)."""
+        distance = np.linalg.norm(_difference(first, second, self.periodic[: first.shape[-1]]), axis=-1)
         return np.nan_to_num(distance, nan=np.inf) <= self.max_step
 
     def _orphans(self, solutions: np.ndarray, matched: np.ndarray) -> np.ndarray:
-        """Per interval end (I, P, d): whether a solution is unmatched, not at a limit and alone."""
+        """Per interval end (I, P, d): whether a (partial) solution is unmatched, not at a limit and alone."""
         valid = ~np.isnan(solutions).any(axis=2)
-        at_limit = ((solutions - self.lower < self.max_step) | (self.upper - solutions < self.max_step)).any(
-            axis=2
-        )
+        lower, upper = self.lower[: solutions.shape[2]], self.upper[: solutions.shape[2]]
+        at_limit = ((solutions - lower < self.max_step) | (upper - solutions < self.max_step)).any(axis=2)
         neighbours = self._close(solutions[:, :, None], solutions[:, None, :])
         alone = neighbours.sum(axis=2) <= 1  # itself only
         return (valid & ~matched & ~at_limit & alone).any(axis=1)

@@ -61,7 +61,8 @@ def run() -> list[dict]:
     from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
 
     robot = FreeFloatingRobot.reference("tecsas")
-    process = NodeProcess.ros_node("ff_kinematics", "kinematics_node")
+    # The regions' child process would share the two cores with the measured path: off here.
+    process = NodeProcess.ros_node("ff_kinematics", "kinematics_node", "-p", "singular_regions:=false")
     rclpy.init()
     try:
         process.wait_for_line("serving J\\*")

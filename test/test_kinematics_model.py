@@ -409,7 +409,9 @@ def test_urdfs_the_model_cannot_represent_are_refused():
         FreeFloatingRobot.from_urdf_string(text, ee_frame="base_link")
 
 
-@pytest.mark.parametrize("module", ["conventions", "robot", "objectives", "inverse_kinematics", "target"])
+@pytest.mark.parametrize(
+    "module", ["conventions", "robot", "objectives", "inverse_kinematics", "target", "singular_regions"]
+)
 def test_docstring_examples_run(module):
     result = doctest.testmod(importlib.import_module(f"ff_kinematics.{module}"))
     assert result.attempted > 0 and result.failed == 0

@@ -167,7 +167,7 @@ class SingularRegions:
     @functools.cached_property
     def segments(self) -> _Segments:
         """The Cartesian curves as segments with a search tree (built on first use)."""
-        return _Segments(self.curves)
+        return _Segments([curve.points for curve in self.curves])
 
     def cartesian_length(self) -> float:
         """Total length (m) of the Cartesian curves."""
@@ -298,8 +298,7 @@ def axis_point(robot: FreeFloatingRobot, q) -> np.ndarray:
     wrist centre, for a spherical wrist; the n-th joint's origin if the axes are parallel).
     """
     q = as_vector("q", q, robot.n)
-    model = _ColumnModel(robot)
-    return model.axis_points(q[None, : model.n_arm - 1])[0]
+    return _AxisPoint(robot)(q)
 
 
 def singular_regions(
@@ -370,14 +369,40 @@ def distance_to_singular_regions(regions: SingularRegions, point_in_base_link) -
     return regions.segments.distance(point)
 
 
-class _Segments:
-    """The region polylines as segments (single points as zero-length ones), with a k-d tree of their
-    midpoints: a segment's distance is at least its midpoint's distance minus its half-length."""
+class SingularRegionDistance:
+    """Distance (m) from a robot's current :func:`axis_point` to the nearest singular-region polyline.
 
-    def __init__(self, curves: tuple[SingularCurve, ...]):
+    Built once per robot and set of polylines (each (k, 3) in ``base_link``, k >= 1: a region curve's
+    ``points``, or what :func:`ff_kinematics.nodes.regions_markers.region_polylines` reads back from
+    the published markers), then called per configuration ``q`` (robot.n); ``inf`` without polylines.
+    Same value as ``distance_to_singular_regions(regions, axis_point(robot, q))``, with the Pinocchio
+    data and the search tree kept between calls.
+    """
+
+    def __init__(self, robot: FreeFloatingRobot, polylines):
+        self.robot = robot
+        self.axis_point = _AxisPoint(robot)
+        self.segments = _Segments([_polyline(points) for points in polylines])
+
+    def __call__(self, q) -> float:
+        return self.segments.distance(self.axis_point(as_vector("q", q, self.robot.n)))
+
+
+def _polyline(points) -> np.ndarray:
+    points = np.asarray(points, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0 or not np.isfinite(points).all():
+        raise ValueError(f"a polyline must be a non-empty finite (k, 3) array, got shape {points.shape}")
+    return points
+
+
+class _Segments:
+    """Polylines as segments (single points as zero-length ones), with a k-d tree of their midpoints:
+    a segment's distance is at least its midpoint's distance minus its half-length."""
+
+    def __init__(self, polylines: list[np.ndarray]):
         pieces = [
-            np.stack([c.points[:-1], c.points[1:]], axis=1) if len(c.points) > 1 else c.points[None, [0, 0]]
-            for c in curves
+            np.stack([points[:-1], points[1:]], axis=1) if len(points) > 1 else points[None, [0, 0]]
+            for points in polylines
         ]
         self.ends = np.concatenate(pieces) if pieces else np.zeros((0, 2, 3))
         self.tree = cKDTree((self.ends[:, 0] + self.ends[:, 1]) / 2) if len(self.ends) else None
@@ -445,6 +470,50 @@ def _check_singular(model: _ColumnModel, curves: tuple[SingularCurve, ...]) -> N
 
 
 # ------------------------------------------------------------------------------- eq. (10) on a model
+def _revolute_axis(robot: FreeFloatingRobot, joint_id: int) -> np.ndarray:
+    """A joint's axis in its own frame, from its Pinocchio Jacobian column; revolute joints only."""
+    model = robot.model
+    data = model.createData()
+    pin.computeJointJacobians(model, data, robot.full_configuration(np.zeros(robot.n), IDENTITY_POSE))
+    column = pin.getJointJacobian(model, data, joint_id, pin.ReferenceFrame.LOCAL)[:, model.idx_vs[joint_id]]
+    if np.linalg.norm(column[:3]) > 1e-12 or abs(np.linalg.norm(column[3:]) - 1.0) > 1e-9:
+        raise ValueError(
+            f"joint {model.names[joint_id]!r} is not revolute about an axis through its origin; "
+            "eq. (10) and section 4.3 cover revolute joints"
+        )
+    return column[3:]
+
+
+class _AxisPoint:
+    """:func:`axis_point` with its own Pinocchio data: the point of the n-th arm joint's axis nearest to
+    the (n-1)-th axis, fixed in link n-1 (``point_in_joint_frame``), placed with the base at the origin."""
+
+    def __init__(self, robot: FreeFloatingRobot):
+        model = robot.model
+        ids = [model.getJointId(name) for name in robot.arm_joint_names]
+        if len(ids) < 2:
+            raise ValueError(
+                f"the traced point needs an arm of at least 2 joints; {robot.name} has {len(ids)}"
+            )
+        self.robot, self.model, self.data = robot, model, model.createData()
+        self.holder = ids[-2]
+        placement = model.jointPlacements[ids[-1]]
+        a = _revolute_axis(robot, ids[-2])
+        b = placement.rotation @ _revolute_axis(robot, ids[-1])
+        p = placement.translation
+        # minimise |p + s b - r a| over s, r: s = (a.b a.p - b.p) / (1 - (a.b)^2) unless the axes are parallel
+        ab = float(a @ b)
+        parallel = 1.0 - ab * ab < 1e-12
+        self.point_in_joint_frame = (
+            p.copy() if parallel else p + b * ((ab * (a @ p) - b @ p) / (1.0 - ab * ab))
+        )
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """The point in base_link at ``q`` (robot.n, already validated)."""
+        pin.forwardKinematics(self.model, self.data, self.robot.full_configuration(q, IDENTITY_POSE))
+        return self.data.oMi[self.holder].act(self.point_in_joint_frame)
+
+
 class _ColumnModel:
     """Eq. (10) evaluated with Pinocchio's kinematics and subtree centres of mass, in the paper frame."""
 
@@ -470,7 +539,7 @@ class _ColumnModel:
         first = self.arm_q_index[0]
         direct = not self.arm_continuous.any() and self.arm_q_index == list(range(first, first + len(ids)))
         self.arm_q_slice = slice(first, first + len(ids)) if direct else None
-        self.local_axes = np.array([self._revolute_axis(j) for j in ids])
+        self.local_axes = np.array([_revolute_axis(robot, j) for j in ids])
         self.frame = self._paper_frame()
         for name in robot.wheel_joint_names:
             self._check_wheel(model.getJointId(name))
@@ -478,21 +547,8 @@ class _ColumnModel:
         reach = self.frame.offset + sum(np.linalg.norm(model.jointPlacements[j].translation) for j in ids[1:])
         self.column_scale = self.total_mass * reach
         """m_TOT times a length of the arm: the size of a column, for relative tolerances (kg m)."""
-        self.point_in_joint_frame = self._axis_point_in_joint_frame()
-
-    def _revolute_axis(self, joint_id: int) -> np.ndarray:
-        """A joint's axis in its own frame, from its Pinocchio Jacobian column; revolute joints only."""
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, self.configuration)
-        column = pin.getJointJacobian(model, data, joint_id, pin.ReferenceFrame.LOCAL)[
-            :, model.idx_vs[joint_id]
-        ]
-        if np.linalg.norm(column[:3]) > 1e-12 or abs(np.linalg.norm(column[3:]) - 1.0) > 1e-9:
-            raise ValueError(
-                f"joint {model.names[joint_id]!r} is not revolute about an axis through its origin; "
-                "eq. (10) and section 4.3 cover revolute joints"
-            )
-        return column[3:]
+        self.axis_point = _AxisPoint(robot)
+        self.point_in_joint_frame = self.axis_point.point_in_joint_frame
 
     def _configure(self, arm_q: np.ndarray) -> np.ndarray:
         """The Pinocchio configuration of an arm configuration (base at the world origin, wheels at 0);
@@ -592,26 +648,13 @@ class _ColumnModel:
         terms[valid] = np.einsum("ts,msc->mtc", _DFT, projected[:, :, :, k + 1])
         return pairs, terms
 
-    def _axis_point_in_joint_frame(self) -> np.ndarray:
-        """On the n-th joint axis, the point nearest to the (n-1)-th axis, in joint n-1's frame."""
-        last = self.arm_joint_ids[-1]
-        placement = self.model.jointPlacements[last]
-        a = self.local_axes[-2]
-        b = placement.rotation @ self.local_axes[-1]
-        p = placement.translation
-        # minimise |p + s b - r a| over s, r: s = (a.b a.p - b.p) / (1 - (a.b)^2) unless the axes are parallel
-        ab = float(a @ b)
-        if 1.0 - ab * ab < 1e-12:
-            return p.copy()
-        return p + b * ((ab * float(a @ p) - float(b @ p)) / (1.0 - ab * ab))
-
     def axis_points(self, joints: np.ndarray) -> np.ndarray:
         """:func:`axis_point` in base_link for each (q_1..q_{n-1}) row, (K, 3)."""
-        holder = self.arm_joint_ids[-2]
+        q = np.zeros(self.robot.n)
         points = np.empty((len(joints), 3))
         for i, row in enumerate(joints):
-            self._evaluate(np.append(row, 0.0))
-            points[i] = self.data.oMi[holder].act(self.point_in_joint_frame)
+            q[: self.n_arm - 1] = row
+            points[i] = self.axis_point(q)
         return points
 
     def joint_ranges(self, joint_limits: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -645,7 +688,7 @@ class _ColumnModel:
     def _check_wheel(self, joint_id: int) -> None:
         """Section 4.2's assumption that L needs (B fixed in the base): each wheel's centre of mass on its
         axis."""
-        axis = self._revolute_axis(joint_id)
+        axis = _revolute_axis(self.robot, joint_id)
         com = self.model.inertias[joint_id].lever
         off_axis = float(np.linalg.norm(com - axis * (axis @ com)))
         if off_axis > WHEEL_AXIS_TOLERANCE:

@@ -22,6 +22,6 @@ float64 min_distance               # m, between chaser and target bodies (inf: n
 float64 scale                      # uniform factor applied to the joint rates for their limit (1: none)
 float64 position_error             # m, tracking error of the ee origin (tracking mode; 0 when jogging)
 float64 orientation_error          # rad, tracking orientation error angle (tracking mode)
-float64 singular_region_distance   # m, from the n-th joint axis point to the nearest singular region (inf: unknown)
+float64 singular_region_distance   # m, from the n-th joint axis point to the nearest singular region (NaN: regions or joint state not received yet; inf: no region)
 string[] locked_joints             # joints held at their position margin this cycle
 builtin_interfaces/Time command_stamp  # header stamp of the operator command this cycle used (receive time if unstamped; 0: none)

@@ -8,8 +8,9 @@ off the docking point (which moves on a 0.4 m circle), oriented as it must be re
 ff_teleop tracks the docking frame by (13) while the scripted operator station closes the standoff
 with the reaction delay, gain and tremor of a human. After ``duration`` s everything stops, the bag is
 read back and the summary printed: arc tracked, tracking error (RMS, max), minimum manipulability,
-maximum joint rate, minimum distance between the satellites, base attitude change, and why tracking
-stopped if it did. Plots go next to the bag as ``<bag>.png``.
+maximum joint rate, minimum distance between the satellites, the closest approach to a singular region
+of section 4 (ff_kinematics computes them at start; ff_teleop's status carries the distance), base
+attitude change, and why tracking stopped if it did. Plots go next to the bag as ``<bag>.png``.
 
     python -m ff_teleop.demo [--bag-root bags] [--duration 60] [--standoff 0.15] [--no-planner]
 """
@@ -74,6 +75,7 @@ class RunSeries:
     orientation_error: np.ndarray  # rad
     manipulability: np.ndarray
     min_distance: np.ndarray
+    singular_region_distance: np.ndarray  # m, NaN until ff_teleop has the regions
     state_time: np.ndarray
     docking_distance: np.ndarray  # m, ee to docking point, from the simulator's own poses
     max_joint_rate: np.ndarray  # rad/s
@@ -87,6 +89,8 @@ class RunSeries:
         stop = int(np.argmax(limited)) if limited.any() else len(self.code) - 1
         angle_at = lambda t: float(np.interp(t, self.state_time, self.target_angle))  # noqa: E731
         window = slice(start, stop + 1)
+        region_distances = self.singular_region_distance[window]
+        region_distances = region_distances[~np.isnan(region_distances)]
         return {
             "arc tracked (deg)": math.degrees(angle_at(self.time[stop]) - angle_at(self.time[start])),
             "tracked for (s)": float(self.time[stop] - self.time[start]),
@@ -100,6 +104,9 @@ class RunSeries:
             "min manipulability": float(self.manipulability[window].min()),
             "max joint rate (deg/s)": math.degrees(float(self.max_joint_rate.max())),
             "min chaser-target distance (m)": float(self.min_distance[window].min()),
+            "min distance to a singular region (m)": float(region_distances.min())
+            if region_distances.size
+            else math.nan,
             "base attitude change (deg)": math.degrees(float(self.base_attitude_change.max())),
         }
 
@@ -150,6 +157,7 @@ def read_run(bag_dir: pathlib.Path, robot: FreeFloatingRobot, satellite: TargetS
         orientation_error=np.array([m.orientation_error for _, m in statuses]),
         manipulability=np.array([m.manipulability for _, m in statuses]),
         min_distance=np.array([m.min_distance for _, m in statuses]),
+        singular_region_distance=np.array([m.singular_region_distance for _, m in statuses]),
         state_time=state[:, 0],
         docking_distance=state[:, 1],
         max_joint_rate=state[:, 2],

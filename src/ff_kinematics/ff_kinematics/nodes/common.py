@@ -1,5 +1,7 @@
 """Parameters and loading shared by the ff_kinematics nodes (and the other packages' nodes)."""
 
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_msgs_py.node_tools import Param
 
@@ -11,6 +13,12 @@ ROBOT_PARAMS = (
 TARGET_PARAM = Param(
     "target_urdf", "", "URDF of the target satellite (geometry, docking frame); empty = the reference target"
 )
+
+REGIONS_TOPIC = "/ff_kinematics/singular_regions"
+REGIONS_QOS = QoSProfile(
+    depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE
+)
+"""The singular regions are published once: late subscribers get them from the publisher's history."""
 
 
 def load_robot(params: dict) -> FreeFloatingRobot:

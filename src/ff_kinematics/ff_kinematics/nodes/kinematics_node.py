@@ -8,19 +8,34 @@ same stamp (a simulator or estimator stamps both alike), else the latest not new
 latest: topics are not ordered with respect to each other, so "the latest" alone could pair a joint
 state with the next instant's pose. Invalid input is logged with its reason and yields nothing; an
 invalid base pose also forgets the recent ones, since the base pose is then unknown.
+
+It also publishes section 4's Cartesian singular regions of the robot once on ``~/singular_regions``
+(visualization_msgs/MarkerArray in ``base_link``, transient-local, reliable, depth 1: late subscribers
+get it too), read from ``singular_regions_file`` (``ff regions --json``) or computed at start by
+``ff regions`` in a child process at lower CPU priority, so J* is served meanwhile.
 """
 
 import collections
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
+from visualization_msgs.msg import MarkerArray
 
 import ff_kinematics
 from ff_kinematics.conventions import as_pose
-from ff_kinematics.nodes.common import ROBOT_PARAMS, load_robot
+from ff_kinematics.nodes.common import REGIONS_QOS, ROBOT_PARAMS, load_robot
+from ff_kinematics.nodes.regions_markers import singular_region_markers
+from ff_kinematics.singular_regions import DEFAULT_MAX_STEP, DEFAULT_WIRE_SPACING, SingularRegions
 from ff_msgs.msg import Jacobian
 from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, pose_to_array
 from ff_msgs_py.node_tools import REJECTION_LOG_PARAM, Param, ReasonLog, declare_parameters, run_node
@@ -29,8 +44,31 @@ PARAMS = (
     *ROBOT_PARAMS,
     Param("point", [0.0, 0.0, 0.0], "point of the last link, in ee coordinates (m), where J* is evaluated"),
     Param("world_frame", "world", "frame the base pose must be given in"),
+    Param("singular_regions", True, "publish the section 4 singular regions on ~/singular_regions"),
+    Param(
+        "singular_regions_file",
+        "",
+        "JSON of the regions written by `ff regions --json` for this robot; empty = compute them at start",
+    ),
+    Param("singular_regions_joint_limits", True, "computed regions: bound the search by the joint limits"),
+    Param(
+        "singular_regions_max_step",
+        DEFAULT_MAX_STEP,
+        "computed regions: largest joint-space step between curve points (rad)",
+        minimum=1e-6,
+        maximum=0.5,
+    ),
+    Param(
+        "singular_regions_wire_spacing",
+        DEFAULT_WIRE_SPACING,
+        "computed regions: spacing of the curves drawing a surface (rad)",
+        minimum=1e-6,
+        maximum=1.0,
+    ),
     REJECTION_LOG_PARAM,
 )
+REGIONS_NICENESS = 10
+"""The regions' child process yields the CPU to the nodes (real-time plant, teleop) at this niceness."""
 
 
 BASE_POSE_HISTORY = 20
@@ -58,9 +96,72 @@ class KinematicsNode(Node):
         self.manipulability_pub = self.create_publisher(Float64, "~/manipulability", 10)
         self.create_subscription(PoseStamped, "base_pose", self.on_base_pose, 10)
         self.create_subscription(JointState, "joint_states", self.on_joint_state, 10)
+        self.regions_pub = self.create_publisher(MarkerArray, "~/singular_regions", REGIONS_QOS)
+        self.regions_job = None
+        if params["singular_regions"] and params["singular_regions_file"]:
+            regions = self.regions_from_file(Path(params["singular_regions_file"]))
+            self.publish_regions(regions, self.regions_markers(regions))
+        elif params["singular_regions"]:
+            self.regions_job = RegionsJob(
+                self.regions_command(), self.regions_markers, self.create_guard_condition(self.on_regions_job)
+            )
         self.get_logger().info(
             f"serving J* of {self.robot.n} joints {self.robot.joint_names} at point {self.point.tolist()} of ee"
         )
+
+    # --------------------------------------------------------------------------- singular regions
+    def regions_from_file(self, path: Path) -> SingularRegions:
+        """The regions of ``path``; ValueError unless they are this robot's."""
+        try:
+            regions = SingularRegions.from_json(json.loads(path.read_text()))
+        except (OSError, ValueError) as error:
+            raise ValueError(f"singular_regions_file {str(path)!r}: {error}") from None
+        if regions.robot != self.robot.name or regions.joint_names != self.robot.arm_joint_names[:-1]:
+            raise ValueError(
+                f"singular_regions_file {str(path)!r} holds the regions of {regions.robot!r} (joints "
+                f"{list(regions.joint_names)}), not of {self.robot.name!r}"
+            )
+        return regions
+
+    def regions_command(self) -> list[str]:
+        """The ``ff regions`` command line computing this node's regions (the output path is appended)."""
+        params = self.params
+        source = (
+            ["--urdf", params["urdf_path"], "--ee-frame", params["ee_frame"]]
+            if params["urdf_path"]
+            else ["--robot", params["robot"]]
+        )
+        options = [
+            "--max-step",
+            repr(params["singular_regions_max_step"]),
+            "--wire-spacing",
+            repr(params["singular_regions_wire_spacing"]),
+        ]
+        if not params["singular_regions_joint_limits"]:
+            options.append("--no-joint-limits")
+        return [sys.executable, "-m", "ff_msgs_py.cli", "regions", *source, *options, "--json"]
+
+    def on_regions_job(self) -> None:
+        job = self.regions_job
+        if job.error:
+            self.get_logger().error(f"singular regions not published: {job.error}")
+        else:
+            self.publish_regions(job.regions, job.markers)
+
+    def regions_markers(self, regions: SingularRegions) -> MarkerArray:
+        return singular_region_markers(self.robot, regions, self.get_clock().now().to_msg())
+
+    def publish_regions(self, regions: SingularRegions, markers: MarkerArray) -> None:
+        self.regions_pub.publish(markers)
+        self.get_logger().info(
+            f"published the singular regions of {regions.robot}: {len(regions.curves)} curves, "
+            f"{len(regions.points)} configurations, on {self.regions_pub.topic_name}"
+        )
+
+    def destroy_node(self) -> None:
+        if self.regions_job is not None:
+            self.regions_job.cancel()
+        super().destroy_node()
 
     def on_base_pose(self, message: PoseStamped) -> None:
         try:
@@ -111,6 +212,53 @@ class KinematicsNode(Node):
             )
         )
         self.manipulability_pub.publish(Float64(data=manipulability))
+
+
+class RegionsJob:
+    """``ff regions ... --json FILE`` in a child process. A waiting thread reads the result and makes the
+    markers of it with ``make_markers`` (about 1 s for 90 000 points, which the executor is spared), then
+    triggers ``ready``, a guard condition, so that the node only publishes in its executor."""
+
+    def __init__(self, command: list[str], make_markers, ready):
+        self.directory = tempfile.TemporaryDirectory(prefix="ff_regions_")
+        self.path = Path(self.directory.name) / "regions.json"
+        self.process = subprocess.Popen(
+            [*command, str(self.path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+        try:
+            os.setpriority(os.PRIO_PROCESS, self.process.pid, REGIONS_NICENESS)
+        except OSError:
+            pass  # already gone, or not permitted: it then runs at the node's priority
+        self.make_markers, self.ready = make_markers, ready
+        self.regions: SingularRegions | None = None
+        self.markers: MarkerArray | None = None
+        self.error = ""
+        self.cancelled = False
+        self.thread = threading.Thread(target=self._wait, name="singular_regions", daemon=True)
+        self.thread.start()
+
+    def _wait(self) -> None:
+        output, _ = self.process.communicate()
+        try:
+            if self.process.returncode != 0:
+                raise RuntimeError(f"ff regions exited with {self.process.returncode}: {output.strip()}")
+            self.regions = SingularRegions.from_json(json.loads(self.path.read_text()))
+            self.markers = self.make_markers(self.regions)
+        except (OSError, ValueError) as error:
+            self.error = f"ff regions wrote no readable result: {error}"
+        except RuntimeError as error:
+            self.error = str(error)
+        finally:
+            self.directory.cleanup()
+        if not self.cancelled:
+            self.ready.trigger()
+
+    def cancel(self) -> None:
+        """Stop the child process (if still running) and the waiting thread; ``ready`` is not triggered."""
+        self.cancelled = True
+        if self.process.poll() is None:
+            self.process.kill()
+        self.thread.join()
 
 
 def main(args=None) -> None:

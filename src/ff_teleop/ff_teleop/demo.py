@@ -3,16 +3,17 @@
 First the planner (ff_planner's node, asked through `ff optimize`) gives the optimal initial
 configuration of section 5 and the chaser's pose for it; then the approach runs twice, from that
 planned start and from a naive one. In each, ff_sim carries `tecsas` with the target spinning at
-4 deg/s; the end-effector starts ``standoff`` m
-off the docking point (which moves on a 0.4 m circle), oriented as it must be relative to the target.
-ff_teleop tracks the docking frame by (13) while the scripted operator station closes the standoff
-with the reaction delay, gain and tremor of a human. After ``duration`` s everything stops, the bag is
+4 deg/s; the end-effector starts on the docking point (which moves on a 0.4 m circle), oriented as it
+must be relative to the target, as in the planner's problem (or ``standoff`` m off it). ff_teleop tracks
+the docking frame by (13) while the scripted operator station holds the end-effector there (or closes the
+standoff) with the reaction delay, gain and tremor of a human. After ``duration`` s everything stops, the bag is
 read back and the summary printed: arc tracked, tracking error (RMS, max), minimum manipulability,
 maximum joint rate, minimum distance between the satellites, the closest approach to a singular region
-of section 4 (ff_kinematics computes them at start; ff_teleop's status carries the distance), base
+of section 4 (computed once before the runs, published by ff_kinematics; ff_teleop's status carries the
+distance), base
 attitude change, and why tracking stopped if it did. Plots go next to the bag as ``<bag>.png``.
 
-    python -m ff_teleop.demo [--bag-root bags] [--duration 60] [--standoff 0.15] [--no-planner]
+    python -m ff_teleop.demo [--bag-root bags] [--duration 60] [--standoff 0] [--no-planner]
 """
 
 from __future__ import annotations
@@ -83,12 +84,15 @@ class RunSeries:
     target_angle: np.ndarray  # rad, the target's rotation since the start
 
     def summary(self) -> dict:
-        tracking = self.code != Status.COMMAND_STALE.value
-        start = int(np.argmax(tracking)) if tracking.any() else 0
+        """The run's figures over its tracking window: from the first cycle the resolver ran to the first
+        limiting one (or the last it ran); statistics over the cycles in it that the resolver ran."""
+        resolved = self.code != Status.COMMAND_STALE.value
+        start = int(np.argmax(resolved)) if resolved.any() else 0
+        last = len(self.code) - 1 - int(np.argmax(resolved[::-1])) if resolved.any() else len(self.code) - 1
         limited = np.isin(self.code, [s.value for s in LIMITING]) & (np.arange(len(self.code)) >= start)
-        stop = int(np.argmax(limited)) if limited.any() else len(self.code) - 1
+        stop = int(np.argmax(limited)) if limited.any() else last
         angle_at = lambda t: float(np.interp(t, self.state_time, self.target_angle))  # noqa: E731
-        window = slice(start, stop + 1)
+        window = start + np.flatnonzero(resolved[start : stop + 1])
         region_distances = self.singular_region_distance[window]
         region_distances = region_distances[~np.isnan(region_distances)]
         return {
@@ -225,7 +229,17 @@ def ask_planner(timeout: float = 300.0) -> dict:
     return answer
 
 
-def run_approach(bag_dir: pathlib.Path, q0, base_pose, duration: float, standoff: float) -> RunSeries:
+def write_regions(path: pathlib.Path) -> None:
+    """Section 4's singular regions of tecsas as ``ff regions --json`` writes them: computed once for both
+    runs, so that ff_kinematics publishes them from the start instead of computing them during a run."""
+    from ff_kinematics import singular_regions
+
+    path.write_text(json.dumps(singular_regions(FreeFloatingRobot.reference("tecsas")).to_json()))
+
+
+def run_approach(
+    bag_dir: pathlib.Path, q0, base_pose, duration: float, standoff: float, regions_file: pathlib.Path
+) -> RunSeries:
     """Launch the suite for one approach from (q0, base_pose), record it to ``bag_dir``, and read it back."""
     from ament_index_python.packages import get_package_share_directory
 
@@ -242,6 +256,7 @@ def run_approach(bag_dir: pathlib.Path, q0, base_pose, duration: float, standoff
         "base_pose": str(base_pose.tolist()),
         "target_pose": str(target_pose.tolist()),
         "target_angular_velocity": str(spin.tolist()),
+        "singular_regions_file": str(regions_file),
     }
     exit_code = Launcher(load_description(str(description), arguments)).run(duration=duration + 60.0)
     if exit_code != 0:
@@ -269,7 +284,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bag-root", default="bags", help="directory the run's bags are written under")
     parser.add_argument("--duration", type=float, default=60.0, help="seconds of approach per start")
     parser.add_argument(
-        "--standoff", type=float, default=0.15, help="m between ee and docking point at the start"
+        "--standoff",
+        type=float,
+        default=0.0,
+        help="m between ee and docking point at the start (0: on it, the planner's problem)",
     )
     parser.add_argument("--no-planner", action="store_true", help="run the naive start only")
     args = parser.parse_args(argv)
@@ -284,11 +302,13 @@ def main(argv: list[str] | None = None) -> int:
             )
             starts["planned start"] = (answer["joint_positions"], answer["base_pose"])
         starts["naive start"] = (NAIVE_START, IDENTITY_POSE)
+        regions_file = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_singular_regions.json"
+        regions_file.parent.mkdir(parents=True, exist_ok=True)
+        write_regions(regions_file)
         summaries = {}
         for name, (q0, base_pose) in starts.items():
             bag_dir = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_{name.split()[0]}"
-            bag_dir.parent.mkdir(parents=True, exist_ok=True)
-            series = run_approach(bag_dir, q0, base_pose, args.duration, args.standoff)
+            series = run_approach(bag_dir, q0, base_pose, args.duration, args.standoff, regions_file)
             summaries[name] = series.summary()
             figure = bag_dir.with_suffix(".png")
             plot(series, figure, f"ff grasp approach from the {name} (q0 = {np.round(q0, 3).tolist()})")

@@ -58,15 +58,18 @@ def run() -> list[dict]:
     from ff_kinematics import FreeFloatingRobot
     from ff_msgs.msg import Jacobian
     from ff_msgs_py.convert import array_to_pose
-    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
+    from ros_helpers import node_process_and_probe, wait_for_publishers, wait_for_subscribers
 
     robot = FreeFloatingRobot.reference("tecsas")
     # The regions' child process would share the two cores with the measured path: off here.
-    process = NodeProcess.ros_node("ff_kinematics", "kinematics_node", "-p", "singular_regions:=false")
-    rclpy.init()
-    try:
-        process.wait_for_line("serving J\\*")
-        node = rclpy.create_node("bench_kinematics_node")
+    with node_process_and_probe(
+        "ff_kinematics",
+        "kinematics_node",
+        "serving J\\*",
+        "-p",
+        "singular_regions:=false",
+        probe="bench_kinematics_node",
+    ) as node:
         received: list[float] = []
 
         def on_jacobian(message: Jacobian) -> None:
@@ -88,10 +91,6 @@ def run() -> list[dict]:
             joint_pub.publish(JointState(name=robot.joint_names, position=[0.1] * robot.n))
             rclpy.spin_once(node, timeout_sec=0.05)
         rows = [measure(node, joint_pub, received, robot, rate) for rate in (100.0, 500.0)]
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-        process.stop()
     return rows
 
 

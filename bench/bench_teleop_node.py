@@ -68,18 +68,15 @@ def measure(node, publishers, statuses, rate: float) -> dict:
 
 
 def run() -> list[dict]:
-    import rclpy
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from sensor_msgs.msg import JointState
 
     from ff_msgs.msg import TeleopStatus
-    from ros_helpers import NodeProcess, wait_for_publishers, wait_for_subscribers
+    from ros_helpers import node_process_and_probe, wait_for_publishers, wait_for_subscribers
 
-    process = NodeProcess.ros_node("ff_teleop", "teleop_node")
-    rclpy.init()
-    try:
-        process.wait_for_line("teleop ready")
-        node = rclpy.create_node("bench_teleop_node")
+    with node_process_and_probe(
+        "ff_teleop", "teleop_node", "teleop ready", probe="bench_teleop_node"
+    ) as node:
         statuses = []
         node.create_subscription(
             TeleopStatus,
@@ -96,10 +93,6 @@ def run() -> list[dict]:
             wait_for_subscribers(node, publisher)
         wait_for_publishers(node, "/ff_teleop/status")
         rows = [measure(node, publishers, statuses, rate) for rate in (100.0, 500.0)]
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-        process.stop()
     return rows
 
 

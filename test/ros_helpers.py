@@ -103,6 +103,26 @@ def running(process: NodeProcess):
         process.stop()
 
 
+@contextlib.contextmanager
+def node_process_and_probe(package: str, executable: str, ready: str, *ros_args: str, probe: str):
+    """Start ``package executable`` with ``ros_args``, wait for its ``ready`` line, and yield a node
+    ``probe`` of this process (global rclpy context); the node, rclpy and the process are stopped after."""
+    import rclpy
+
+    process = NodeProcess.ros_node(package, executable, *ros_args)
+    rclpy.init()
+    try:
+        process.wait_for_line(ready)
+        node = rclpy.create_node(probe)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+        process.stop()
+
+
 def spin_until(node, predicate, timeout: float = 20.0, what: str = "condition") -> None:
     """Spin ``node`` until ``predicate()`` holds; fail after ``timeout`` seconds."""
     import rclpy

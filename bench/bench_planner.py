@@ -13,6 +13,7 @@ Rows:
 - differential evolution (scipy, Sobol initial population, the t = 0 constraints as constraints, up to
   DE_GENERATIONS x 56 evaluations, three times the 5-start budget; it stops earlier once its population
   has converged), in the same run: best arc / DE's, aim >= 0.95;
+- the cost of one tracking step (CPU µs, in this process, over the 5 starts' best tracks);
 - the best start re-tracked at dt = 0.01 s (the node suite's 100 Hz): the arc ff_sim + ff_teleop
   would achieve, next to the prediction.
 
@@ -97,6 +98,7 @@ def run() -> list[dict]:
                 "load": os.getloadavg()[0],
             }
         )
+    rows.append(_tracking_step_row(cost, [s.q for s in slsqp.starts]))
     node_suite = TrackingCost(problem.replace(dt=0.01, integration_method="rk4"))
     for name, answer in (("5 starts", slsqp), ("default", default)):
         fine = node_suite.evaluate(answer.best.q)
@@ -117,6 +119,21 @@ def run() -> list[dict]:
         }
     )
     return rows
+
+
+def _tracking_step_row(cost: TrackingCost, configurations, repeats: int = 5) -> dict:
+    """CPU time per tracking step (resolver, plant, integrator, constraint checks) in this process: the
+    fastest of ``repeats`` passes over the tracks from ``configurations``."""
+    fastest, steps = float("inf"), 0
+    for _ in range(repeats):
+        began = time.process_time()
+        steps = sum(cost.evaluate(q).steps for q in configurations)
+        fastest = min(fastest, time.process_time() - began)
+    return {
+        "run": f"one tracking step, in this process (the 5 starts' best tracks, {steps} steps)",
+        "µs/step (CPU)": fastest / steps * 1e6,
+        "load": os.getloadavg()[0],
+    }
 
 
 def attitude_per_100_deg(trajectory) -> float:

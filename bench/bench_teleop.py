@@ -31,10 +31,10 @@ from ff_kinematics import (
     FreeFloatingRobot,
     TargetSatellite,
     manipulability,
-    manipulability_gradient,
     reference_urdf,
     satellite_distance_gradient,
 )
+from ff_kinematics.objectives import manipulability_gradient_from_derivative
 from ff_teleop import Resolver, ResolverConfig, tracking_gain
 
 CONFIGURATIONS = 60
@@ -125,6 +125,9 @@ class _RecordedRobot:
     def __init__(self, robot: FreeFloatingRobot, configurations):
         self._robot = robot
         self._jacobians = {q.tobytes(): robot.generalized_jacobian(q, BASE) for q in configurations}
+        self._derivatives = {
+            q.tobytes(): robot.generalized_jacobian_derivative(q, BASE) for q in configurations
+        }
         self._poses = {q.tobytes(): robot.ee_pose(q, BASE) for q in configurations}
 
     def __getattr__(self, name):
@@ -133,6 +136,10 @@ class _RecordedRobot:
     def generalized_jacobian(self, q, base_pose):
         return self._jacobians[q.tobytes()].copy()
 
+    def generalized_jacobian_derivative(self, q, base_pose):
+        jacobian, derivative = self._derivatives[q.tobytes()]
+        return jacobian.copy(), derivative
+
     def ee_pose(self, q, base_pose):
         return self._poses[q.tobytes()]
 
@@ -140,24 +147,31 @@ class _RecordedRobot:
 @contextlib.contextmanager
 def _library_recorded(resolver: Resolver, target, configurations):
     robot = resolver.robot
-    gradients = {q.tobytes(): manipulability_gradient(robot, q, BASE) for q in configurations}
+    recorded = _RecordedRobot(robot, configurations)
+    # Keyed by the recorded derivative array, which the recorded robot hands out as it is.
+    gradients = {
+        id(derivative): manipulability_gradient_from_derivative(jacobian, derivative)
+        for jacobian, derivative in recorded._derivatives.values()
+    }
     distances = {
         q.tobytes(): satellite_distance_gradient(robot, q, BASE, target, TARGET_POSE) for q in configurations
     }
     saved = (
         resolver.robot,
-        ff_teleop.resolver.manipulability_gradient,
+        ff_teleop.resolver.manipulability_gradient_from_derivative,
         ff_teleop.resolver.satellite_distance_gradient,
     )
-    resolver.robot = _RecordedRobot(robot, configurations)
-    ff_teleop.resolver.manipulability_gradient = lambda _robot, q, _base: gradients[q.tobytes()]
+    resolver.robot = recorded
+    ff_teleop.resolver.manipulability_gradient_from_derivative = lambda _jacobian, derivative: gradients[
+        id(derivative)
+    ]
     ff_teleop.resolver.satellite_distance_gradient = lambda _robot, q, *_: distances[q.tobytes()]
     try:
         yield
     finally:
         (
             resolver.robot,
-            ff_teleop.resolver.manipulability_gradient,
+            ff_teleop.resolver.manipulability_gradient_from_derivative,
             ff_teleop.resolver.satellite_distance_gradient,
         ) = saved
 
@@ -179,8 +193,9 @@ def run() -> list[dict]:
     }
 
     def library_all(q):
-        manipulability(robot.generalized_jacobian(q, BASE))
-        manipulability_gradient(robot, q, BASE)
+        jacobian, derivative = robot.generalized_jacobian_derivative(q, BASE)
+        manipulability(jacobian)
+        manipulability_gradient_from_derivative(jacobian, derivative)
         satellite_distance_gradient(robot, q, BASE, target, TARGET_POSE)
 
     def library_plain(q):

@@ -89,6 +89,35 @@ def test_figure4_sets_are_infeasible_at_t0_on_our_robot_and_are_restored():
     assert (cost.initial_margins(outcome.q)[1:] > 0.0).all()
 
 
+def test_a_start_tracks_each_configuration_once():
+    """SLSQP returns to configurations it has seen (the repaired start; its constraint differences step to
+    the points its objective differences tracked from): each is simulated once, its margins reused."""
+    cost = TrackingCost(PROBLEM)
+    events = []  # ("track" | "margins", configuration) in call order
+    evaluate, initial_margins = cost.evaluate, cost.initial_margins
+
+    def counted(kind, function):
+        def call(q):
+            events.append((kind, np.asarray(q, dtype=float).tobytes()))
+            return function(q)
+
+        return call
+
+    cost.evaluate, cost.initial_margins = counted("track", evaluate), counted("margins", initial_margins)
+    outcome = optimize_start(
+        cost, Start("figure4_set2", FIGURE_4_SETS[1]), OptimizerSettings(max_iterations=2)
+    )
+    tracked = [q for kind, q in events if kind == "track"]
+    assert outcome.evaluations == len(tracked) > 10
+    assert len(set(tracked)) == len(tracked)
+    seen = {"track": set(), "margins": set()}
+    for kind, q in events:
+        assert q not in seen["track"] and (kind == "track" or q not in seen["margins"])
+        seen[kind].add(q)
+    cost.evaluate, cost.initial_margins = evaluate, initial_margins
+    assert cost.evaluate(outcome.q).arc_deg == outcome.arc_deg  # the remembered result is the point's
+
+
 def test_derivative_free_method_is_selectable():
     cost = TrackingCost(PROBLEM)
     start = Start("user1", SETTINGS.initial_guesses[1])

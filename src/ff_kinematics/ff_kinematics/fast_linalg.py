@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg.lapack import dgesv, dpotrf
+from scipy.linalg.lapack import dgesdd, dgesv, dpotrf
 
 
 def solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -20,6 +20,21 @@ def solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
             "singular matrix in a momentum solve" if info > 0 else f"dgesv argument {-info} invalid"
         )
     return solution
+
+
+def svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thin singular value decomposition ``(U, s, V^T)``, s descending; ValueError if it does not converge.
+
+    The divide-and-conquer LAPACK routine numpy.linalg.svd calls (dgesdd), without numpy's wrapper.
+    """
+    left, values, right, info = dgesdd(matrix, full_matrices=0)
+    if info != 0:
+        raise ValueError(
+            "singular value decomposition did not converge"
+            if info > 0
+            else f"dgesdd argument {-info} invalid"
+        )
+    return left, values, right
 
 
 def sqrt_gram_determinant(matrix: np.ndarray) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ff_kinematics.conventions import pose_to_se3
-from ff_kinematics.fast_linalg import sqrt_gram_determinant
+from ff_kinematics.fast_linalg import sqrt_gram_determinant, svd
 from ff_kinematics.robot import FreeFloatingRobot
 
 if TYPE_CHECKING:
@@ -40,15 +40,27 @@ def manipulability(jacobian) -> float:
 def manipulability_gradient(robot: FreeFloatingRobot, q, base_pose) -> tuple[float, np.ndarray]:
     """Manipulability (5) of J* and its analytic gradient dm/dq, (value, (n,)).
 
-    With J* = U diag(s) V^T, m = prod(s) and dm/dq_k = sum_i (prod_{j != i} s_j) u_i^T (dJ*/dq_k) v_i,
-    which stays finite at singular configurations (where m = 0 has a kink, any subgradient).
+    See :func:`manipulability_gradient_from_derivative`, evaluated with the robot's analytic dJ*/dq.
     """
-    jacobian, derivative = robot.generalized_jacobian_derivative(q, base_pose)
-    if jacobian.shape[0] > jacobian.shape[1]:
-        return 0.0, np.zeros(robot.n)
-    left, values, right = np.linalg.svd(jacobian, full_matrices=False)
-    weight = (left * _products_of_others(values.tolist())) @ right
-    return float(np.prod(values)), derivative.reshape(robot.n, -1) @ weight.ravel()
+    return manipulability_gradient_from_derivative(*robot.generalized_jacobian_derivative(q, base_pose))
+
+
+def manipulability_gradient_from_derivative(
+    jacobian: np.ndarray, derivative: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """Manipulability (5) and its gradient from J (6, n) and its partial derivatives dJ/dq_k (n, 6, n).
+
+    With J = U diag(s) V^T, m = prod(s) and dm/dq_k = sum_i (prod_{j != i} s_j) u_i^T (dJ/dq_k) v_i,
+    which stays finite at singular configurations (where m = 0 has a kink, any subgradient). For a
+    caller that has J* and its derivative already (the resolver needs J* itself too).
+    """
+    n = jacobian.shape[1]
+    if jacobian.shape[0] > n:
+        return 0.0, np.zeros(n)
+    left, values, right = svd(jacobian)
+    values = values.tolist()
+    weight = (left * _products_of_others(values)) @ right
+    return math.prod(values), derivative.reshape(n, -1) @ weight.ravel()
 
 
 def _products_of_others(values: list[float]) -> np.ndarray:
@@ -139,29 +151,35 @@ _FALLBACK_DISTANCE_REQUEST = _request(None)
 _REFINEMENT_AGREEMENT = 1e-7  # m
 
 
-def _pair_distance(
-    shape_a, transform_a, shape_b, transform_b, witnesses: bool
-) -> tuple[float, coal.DistanceResult]:
-    """Signed distance between two coal shapes (the 1e-10 solve) and the result carrying the witness points
-    and normal (the 1e-14 refinement when asked for and consistent, else the same solve)."""
+def _pair_distance(shape_a, transform_a, shape_b, transform_b) -> tuple[float, coal.DistanceResult]:
+    """Signed distance between two coal shapes (the 1e-10 solve, coal's default if that fails) and its
+    result, carrying witness points and normal."""
     result = coal.DistanceResult()
     distance = coal.distance(shape_a, transform_a, shape_b, transform_b, _DISTANCE_REQUEST, result)
-    if not (np.isfinite(distance) and np.isfinite(result.getNearestPoint1()).all()):
+    if not (math.isfinite(distance) and _finite_point(result.getNearestPoint1())):
         result = coal.DistanceResult()
         distance = coal.distance(
             shape_a, transform_a, shape_b, transform_b, _FALLBACK_DISTANCE_REQUEST, result
         )
-    if witnesses:
-        refined = coal.DistanceResult()
-        refined_distance = coal.distance(
-            shape_a, transform_a, shape_b, transform_b, _WITNESS_REQUEST, refined
-        )
-        if (
-            np.isfinite(refined.getNearestPoint1()).all()
-            and abs(refined_distance - distance) <= _REFINEMENT_AGREEMENT
-        ):
-            return distance, refined  # the distance of the robust solve, whatever is asked for
     return distance, result
+
+
+def _refined_witnesses(
+    shape_a, transform_a, shape_b, transform_b, distance: float
+) -> coal.DistanceResult | None:
+    """The 1e-14 refinement of a pair's witness points and normal, None unless it agrees with ``distance``."""
+    refined = coal.DistanceResult()
+    refined_distance = coal.distance(shape_a, transform_a, shape_b, transform_b, _WITNESS_REQUEST, refined)
+    if (
+        _finite_point(refined.getNearestPoint1())
+        and abs(refined_distance - distance) <= _REFINEMENT_AGREEMENT
+    ):
+        return refined
+    return None
+
+
+def _finite_point(point: np.ndarray) -> bool:
+    return math.isfinite(sum(point.tolist()))
 
 
 def satellite_closest_points(
@@ -178,7 +196,7 @@ def satellite_closest_points(
     The chaser is the base's collision geometry and, if ``include_arm``, the arm links' too. By default the
     arm is left out: the objective of the paper is the distance between the two satellites, and the tool
     necessarily reaches the target's docking fixture. ``witnesses=False`` skips refining the witness points
-    (needed by the gradient, not by the distance).
+    (needed by the gradient, not by the distance); only the closest pair's are refined.
     """
     model, data = robot.model, robot._data
     qf = robot._configuration(q, base_pose)
@@ -189,23 +207,25 @@ def satellite_closest_points(
     target_shapes = [
         (shape, _transform(target_placement * placement)) for shape, placement in target.collision_geometries
     ]
-    best = None
+    closest = None
     for shape, placement, joint in robot._chaser_geometry(include_arm):
         chaser_transform = _transform(placement)
         for target_shape, target_transform in target_shapes:
-            distance, result = _pair_distance(
-                shape, chaser_transform, target_shape, target_transform, witnesses
-            )
-            if best is None or distance < best.distance:
-                best = ClosestPoints(
-                    distance=float(distance),
-                    chaser_point=result.getNearestPoint1().copy(),
-                    target_point=result.getNearestPoint2().copy(),
-                    normal=result.normal.copy(),
-                    chaser_body=model.names[joint],
-                    chaser_joint_id=joint,
-                )
-    return best
+            distance, result = _pair_distance(shape, chaser_transform, target_shape, target_transform)
+            if closest is None or distance < closest[0]:
+                closest = (distance, result, joint, (shape, chaser_transform, target_shape, target_transform))
+    distance, result, joint, pair = closest
+    if witnesses:
+        # The distance stays the robust solve's, whatever the refinement returns.
+        result = _refined_witnesses(*pair, distance) or result
+    return ClosestPoints(
+        distance=float(distance),
+        chaser_point=result.getNearestPoint1().copy(),
+        target_point=result.getNearestPoint2().copy(),
+        normal=result.normal.copy(),
+        chaser_body=model.names[joint],
+        chaser_joint_id=joint,
+    )
 
 
 def _transform(placement: pin.SE3) -> coal.Transform3s:

@@ -129,13 +129,14 @@ class FreeFloatingRobot:
         self._data = model.createData()
         self._qf = pin.neutral(model)
         self._velocity = np.zeros(model.nv)
-        self._base_geometry: tuple[int, ...] = ()
-        self._arm_geometry: tuple[int, ...] = ()
+        # (geometry index, coal shape, parent joint id) of the base's and the arm's collision bodies.
+        self._base_geometry: tuple[tuple[int, object, int], ...] = ()
+        self._arm_geometry: tuple[tuple[int, object, int], ...] = ()
         if collision_model is not None:
             self._geometry_data = collision_model.createData()
-            parents = [g.parentJoint for g in collision_model.geometryObjects]
-            self._base_geometry = tuple(i for i, p in enumerate(parents) if p == 1)
-            self._arm_geometry = tuple(i for i, p in enumerate(parents) if p in arm)
+            bodies = [(i, g.geometry, g.parentJoint) for i, g in enumerate(collision_model.geometryObjects)]
+            self._base_geometry = tuple(body for body in bodies if body[2] == 1)
+            self._arm_geometry = tuple(body for body in bodies if body[2] in arm)
 
     # ----------------------------------------------------------------------------------- construction
     @classmethod
@@ -431,9 +432,9 @@ class FreeFloatingRobot:
         if self.collision_model is None or not self._base_geometry:
             raise ValueError(f"{self.name} has no collision geometry on its base")
         pin.updateGeometryPlacements(self.model, self._data, self.collision_model, self._geometry_data)
-        indices = self._base_geometry + (self._arm_geometry if include_arm else ())
-        objects = self.collision_model.geometryObjects
-        return [(objects[i].geometry, self._geometry_data.oMg[i], objects[i].parentJoint) for i in indices]
+        placements = self._geometry_data.oMg
+        bodies = self._base_geometry + (self._arm_geometry if include_arm else ())
+        return [(shape, placements[i], joint) for i, shape, joint in bodies]
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

@@ -156,13 +156,18 @@ class TrackingCost:
         self.gain = tracking_gain(problem.tracking_gain)
         self.reference = Reference.of(problem)
         self.lower, self.upper = problem.lower, problem.upper
+        self._limits = tuple(zip(self.lower.tolist(), self.upper.tolist(), strict=True))
         self.evaluations = 0
         """Tracking simulations run (calls of :meth:`evaluate`)."""
 
     # --------------------------------------------------------------------------------- margins
     def _joint_margin(self, q: np.ndarray) -> float:
         """Distance (rad) of the nearest joint to its nearest limit; negative outside."""
-        return min(float((q - self.lower).min()), float((self.upper - q).min()))
+        # On Python floats: 1.8 µs, where two numpy reductions on 7 values take 2.9 (twice per step).
+        return min(
+            min(value - lower, upper - value)
+            for value, (lower, upper) in zip(q.tolist(), self._limits, strict=True)
+        )
 
     def _margins(self, q: np.ndarray, resolution, previous: list[float] | None) -> list[float]:
         """Margins of the four constraints at one step, :data:`CONSTRAINTS` order.
@@ -182,8 +187,10 @@ class TrackingCost:
         ]
 
     def _resolve(self, k: int, q: np.ndarray, base_pose: np.ndarray):
+        """The resolver's tracking step at step k. Its inputs are valid by construction (q0 checked, then
+        the integrator's states; the reference), so it skips the input checks."""
         reference = self.reference
-        return self.resolver.track(
+        return self.resolver.track_unchecked(
             q,
             base_pose,
             reference.desired_pose[k],
@@ -219,8 +226,7 @@ class TrackingCost:
         base_pose = problem.base_pose(q)
         dt, cap = problem.dt, problem.duration
         initial = previous = None
-        for k in range(reference.time.size):
-            t = float(reference.time[k])
+        for k, t in enumerate(reference.time.tolist()):
             resolution = self._resolve(k, q, base_pose)
             margins = self._margins(q, resolution, previous)
             if samples is not None:

@@ -233,25 +233,33 @@ manipulability 1e-3 above its minimum."""
 
 
 class _Objective:
-    """The arc as SLSQP sees it, with memory of the best evaluated point and a cancellation check."""
+    """The arc as SLSQP sees it, with memory of the best evaluated point and a cancellation check.
+
+    Every configuration's result is kept for the start: SLSQP comes back to some (its first iterate is the
+    repaired start, and its constraint differences step to the points its objective differences tracked
+    from), and the t = 0 margins are part of a tracking result.
+    """
 
     def __init__(self, cost: TrackingCost, should_stop: Callable[[], bool]):
         self.cost = cost
         self.should_stop = should_stop
         self.best_q: np.ndarray | None = None
         self.best: TrackingResult | None = None
-        self._last_margins: tuple[bytes, np.ndarray] | None = None
+        self._tracked: dict[bytes, TrackingResult] = {}
+        self._margins: dict[bytes, np.ndarray] = {}
 
     def arc(self, q: np.ndarray) -> TrackingResult:
         if self.should_stop():
             raise Cancelled
         q = np.clip(q, self.cost.lower, self.cost.upper)  # SLSQP may step 1 ulp past a bound
-        result = self.cost.evaluate(q)
-        self.remember(q, result)
+        result = self._tracked.get(q.tobytes())
+        if result is None:
+            result = self.cost.evaluate(q)
+            self.remember(q, result)
         return result
 
     def remember(self, q: np.ndarray, result: TrackingResult) -> None:
-        self._last_margins = (q.tobytes(), result.initial_margins)
+        self._tracked[q.tobytes()] = result
         if self.best is None or result.arc_deg > self.best.arc_deg:
             self.best, self.best_q = result, q.copy()
 
@@ -261,9 +269,13 @@ class _Objective:
     def margins(self, q: np.ndarray) -> np.ndarray:
         """Rate, distance and manipulability margins at t = 0 (joint limits are SQP's bounds)."""
         q = np.clip(q, self.cost.lower, self.cost.upper)
-        if self._last_margins is not None and self._last_margins[0] == q.tobytes():
-            return self._last_margins[1][1:]
-        return self.cost.initial_margins(q)[1:]
+        key = q.tobytes()
+        tracked = self._tracked.get(key)
+        if tracked is not None:
+            return tracked.initial_margins[1:].copy()
+        if key not in self._margins:
+            self._margins[key] = self.cost.initial_margins(q)[1:]
+        return self._margins[key].copy()
 
 
 def optimize_start(

@@ -38,7 +38,7 @@ from ff_kinematics import (
     TargetSatellite,
     joint_limit_gradient,
     manipulability,
-    manipulability_gradient,
+    manipulability_gradient_from_derivative,
     pseudo_inverse,
     satellite_distance_gradient,
 )
@@ -425,6 +425,15 @@ class Resolver:
         problem = problem or self._quaternion_problem("desired_pose", desired_pose)
         if problem:
             return self.invalid(problem)
+        return self.track_unchecked(q, base_pose, desired_pose, desired_twist, gain, target_pose)
+
+    def track_unchecked(
+        self, q, base_pose, desired_pose, desired_twist, gain: np.ndarray, target_pose=None
+    ) -> Resolution:
+        """:meth:`track` without its input checks, for a caller whose inputs are valid by construction
+        (float arrays of the right shapes, finite, unit quaternions), e.g. a simulation of its own state
+        (ff_planner's cost). Invalid input here is not reported as INVALID_COMMAND.
+        """
         error = pose_error(desired_pose, self.robot.ee_pose(q, base_pose))
         result = self._resolve(q, base_pose, closed_loop_twist(desired_twist, error, gain), target_pose)
         result.position_error = math.sqrt(float(error[:3] @ error[:3]))
@@ -490,9 +499,15 @@ class Resolver:
 
     # ------------------------------------------------------------------------------------- solving
     def _resolve(self, q, base_pose, ee_twist, target_pose) -> Resolution:
-        jacobian = self.robot.generalized_jacobian(q, base_pose)
+        # The manipulability objective needs J*'s derivative, which comes with J* itself.
+        if self.config.manipulability_gain > 0.0:
+            jacobian, derivative = self.robot.generalized_jacobian_derivative(q, base_pose)
+        else:
+            jacobian, derivative = self.robot.generalized_jacobian(q, base_pose), None
         m = manipulability(jacobian)
-        phi, m_gradient, distance, d_gradient, unavailable = self._objectives(q, base_pose, target_pose, m)
+        phi, m_gradient, distance, d_gradient, unavailable = self._objectives(
+            q, base_pose, target_pose, jacobian, derivative, m
+        )
         barriers, flags = self._barriers(m, m_gradient, distance, d_gradient)
         rates, damping, free, solve_flags = self._solve(jacobian, m, ee_twist, phi, barriers, q)
         flags |= solve_flags
@@ -523,7 +538,7 @@ class Resolver:
             else "",
         )
 
-    def _objectives(self, q, base_pose, target_pose, m: float):
+    def _objectives(self, q, base_pose, target_pose, jacobian, derivative, m: float):
         """φ of eq. (4) and the gradients the barriers need: ``(φ, ∇m, d, ∇d, unavailable)``.
 
         A library result that is not finite leaves that objective and its barrier out of this cycle
@@ -537,7 +552,9 @@ class Resolver:
         m_gradient = None
         barrier_needs_it = config.singularity_barrier > 0.0 and m < config.damping_threshold
         if config.manipulability_gain > 0.0 or barrier_needs_it:
-            _, m_gradient = manipulability_gradient(robot, q, base_pose)
+            if derivative is None:  # the barrier's alone, inside the damping zone
+                jacobian, derivative = robot.generalized_jacobian_derivative(q, base_pose)
+            _, m_gradient = manipulability_gradient_from_derivative(jacobian, derivative)
             if not _finite(m_gradient):
                 m_gradient = None
                 unavailable.append("manipulability gradient")

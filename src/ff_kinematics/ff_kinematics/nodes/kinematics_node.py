@@ -222,8 +222,13 @@ class RegionsJob:
     def __init__(self, command: list[str], make_markers, ready):
         self.directory = tempfile.TemporaryDirectory(prefix="ff_regions_")
         self.path = Path(self.directory.name) / "regions.json"
+        # Its own session: a terminal's Ctrl-C stops the node, which then stops the child (cancel).
         self.process = subprocess.Popen(
-            [*command, str(self.path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+            [*command, str(self.path)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            start_new_session=True,
         )
         try:
             os.setpriority(os.PRIO_PROCESS, self.process.pid, REGIONS_NICENESS)

@@ -230,11 +230,15 @@ def ask_planner(timeout: float = 300.0) -> dict:
 
 
 def write_regions(path: pathlib.Path) -> None:
-    """Section 4's singular regions of tecsas as ``ff regions --json`` writes them: computed once for both
-    runs, so that ff_kinematics publishes them from the start instead of computing them during a run."""
-    from ff_kinematics import singular_regions
-
-    path.write_text(json.dumps(singular_regions(FreeFloatingRobot.reference("tecsas")).to_json()))
+    """Section 4's singular regions of tecsas, written by `ff regions --json`: computed once for both runs,
+    so that ff_kinematics publishes them from the start instead of computing them during a run."""
+    written = subprocess.run(
+        [sys.executable, "-m", "ff_msgs_py.cli", "regions", "--robot", "tecsas", "--json", str(path)],
+        capture_output=True,
+        text=True,
+    )
+    if written.returncode != 0:
+        raise RuntimeError(f"ff regions failed: {written.stderr.strip() or written.stdout.strip()}")
 
 
 def run_approach(

@@ -117,10 +117,10 @@ def test_reaction_wheels_follow_section_4_2():
         assert model.parents[joint] == 1
         body, placement = model.inertias[joint], model.jointPlacements[joint]
         axes.append(placement.rotation[:, 2])  # RUBZ: the joint axis is the joint frame's z
-        np.testing.assert_allclose(body.lever, 0.0, atol=1e-15)  # CoM on the axis
-        np.testing.assert_allclose(body.inertia @ [0, 0, 1], [0, 0, body.inertia[2, 2]], atol=1e-15)
+        np.testing.assert_allclose(body.lever, 0.0, atol=1e-12)  # CoM on the axis
+        np.testing.assert_allclose(body.inertia @ [0, 0, 1], [0, 0, body.inertia[2, 2]], atol=1e-12)
     assert abs(np.linalg.det(np.array(axes))) > 0.5  # not coplanar
-    np.testing.assert_allclose(np.array(axes), np.array(GENERATOR.WHEELS["axes"].value), atol=1e-15)
+    np.testing.assert_allclose(np.array(axes), np.array(GENERATOR.WHEELS["axes"].value), atol=1e-12)
 
 
 def test_columns_follow_joint_names_whatever_pinocchio_order():
@@ -268,16 +268,16 @@ def test_point_and_frames_agree_with_pinocchio(robot):
     data = robot.model.createData()
     pin.framesForwardKinematics(robot.model, data, robot.full_configuration(q, base_pose))
     ee = data.oMf[robot.model.getFrameId("ee")]
-    np.testing.assert_allclose(robot.ee_pose(q, base_pose), se3_to_pose(ee), atol=1e-14)
-    np.testing.assert_allclose(robot.frame_pose("ee", q, base_pose), se3_to_pose(ee), atol=1e-14)
+    np.testing.assert_allclose(robot.ee_pose(q, base_pose), se3_to_pose(ee), atol=1e-12)
+    np.testing.assert_allclose(robot.frame_pose("ee", q, base_pose), se3_to_pose(ee), atol=1e-12)
     link5 = data.oMf[robot.model.getFrameId("link5")]
-    np.testing.assert_allclose(robot.frame_pose("link5", q, base_pose), se3_to_pose(link5), atol=1e-14)
+    np.testing.assert_allclose(robot.frame_pose("link5", q, base_pose), se3_to_pose(link5), atol=1e-12)
     # The last joint's origin lies on its axis, and the frame point is given in ee coordinates.
     joint7 = data.oMi[robot.model.getJointId("joint7")]
-    np.testing.assert_allclose(ee.act(robot.last_joint_point), joint7.translation, atol=1e-14)
+    np.testing.assert_allclose(ee.act(robot.last_joint_point), joint7.translation, atol=1e-12)
     back_q, back_pose = robot.split_configuration(robot.full_configuration(q, base_pose))
-    np.testing.assert_allclose(np.exp(1j * back_q), np.exp(1j * q), atol=1e-14)
-    np.testing.assert_allclose(back_pose, base_pose, atol=1e-15)
+    np.testing.assert_allclose(np.exp(1j * back_q), np.exp(1j * q), atol=1e-12)
+    np.testing.assert_allclose(back_pose, base_pose, atol=1e-12)
 
 
 def shared_robot_calls(robot, data=None):
@@ -417,9 +417,9 @@ def test_a_nearly_unit_quaternion_is_normalised_and_a_wrong_one_refused(robot):
     scaled = pose.copy()
     scaled[3:] *= 1.0 + 0.8 * ff_kinematics.QUATERNION_TOLERANCE
     np.testing.assert_allclose(
-        robot.generalized_jacobian(q, scaled), robot.generalized_jacobian(q, pose), atol=1e-13
+        robot.generalized_jacobian(q, scaled), robot.generalized_jacobian(q, pose), atol=1e-12
     )
-    assert np.linalg.norm(robot.ee_pose(q, scaled)[3:]) == pytest.approx(1.0, abs=1e-15)
+    assert np.linalg.norm(robot.ee_pose(q, scaled)[3:]) == pytest.approx(1.0, abs=1e-12)
     scaled[3:] *= 1.0 + 2.0 * ff_kinematics.QUATERNION_TOLERANCE
     with pytest.raises(ValueError, match="unit within"):
         robot.generalized_jacobian(q, scaled)

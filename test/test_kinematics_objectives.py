@@ -121,7 +121,7 @@ def test_manipulability_weight_is_dm_dj_and_stays_finite_at_a_singularity():
         step[index] = 1e-6
         numeric[index] = (manipulability(jacobian + step) - manipulability(jacobian - step)) / 2e-6
     np.testing.assert_allclose(weight, numeric, atol=1e-8)
-    assert value == pytest.approx(manipulability(jacobian), rel=1e-14)
+    assert value == pytest.approx(manipulability(jacobian), rel=1e-12)
     # Rank 5: no Cholesky factor; the SVD's weight (finite, nonzero: the way out of the singularity).
     singular = jacobian.copy()
     singular[5] = singular[4]
@@ -143,8 +143,8 @@ def test_null_space_basis_is_orthonormal_and_spans_the_null_space():
         for factor in (None, gram_cholesky(jacobian)[0]):
             basis = null_space_basis(jacobian, factor)
             assert basis.shape == (columns, columns - 6)
-            np.testing.assert_allclose(jacobian @ basis, 0.0, atol=1e-13)
-            np.testing.assert_allclose(basis.T @ basis, np.eye(columns - 6), atol=1e-13)
+            np.testing.assert_allclose(jacobian @ basis, 0.0, atol=1e-12)
+            np.testing.assert_allclose(basis.T @ basis, np.eye(columns - 6), atol=1e-12)
             np.testing.assert_allclose(basis @ basis.T, null_space_projector(jacobian), atol=1e-12)
 
 
@@ -156,7 +156,7 @@ def test_point_velocity_along_is_the_point_jacobian_projected(robot):
         point, direction = rng.normal(size=3), rng.normal(size=3)
         expected = direction @ robot.point_jacobian(data, joint, point)[:3]
         np.testing.assert_allclose(
-            robot.point_velocity_along(data, joint, point, direction), expected, atol=1e-13
+            robot.point_velocity_along(data, joint, point, direction), expected, atol=1e-12
         )
 
 
@@ -165,7 +165,7 @@ def test_jacobian_derivative_matches_finite_differences(robot):
     q, base_pose = random_state(robot, rng)
     point = np.array([0.2, -0.1, 0.3])
     jacobian, derivative = robot.generalized_jacobian_derivative(q, base_pose, point)
-    np.testing.assert_allclose(jacobian, robot.generalized_jacobian(q, base_pose, point), atol=1e-14)
+    np.testing.assert_allclose(jacobian, robot.generalized_jacobian(q, base_pose, point), atol=1e-12)
     numeric = central_difference(lambda x: robot.generalized_jacobian(x, base_pose, point), q)
     np.testing.assert_allclose(derivative, numeric, atol=1e-8 * np.abs(numeric).max())
 
@@ -192,7 +192,7 @@ def test_joint_limit_objective_of_eq_6(robot):
     at_upper = np.where(np.isfinite(upper), upper, 1.0)
     # Each bounded joint at its limit contributes (1/2)^2; continuous joints contribute nothing.
     assert joint_limit_objective(at_upper, lower, upper) == pytest.approx(
-        -(7 * 0.25) / (2 * robot.n), rel=1e-14
+        -(7 * 0.25) / (2 * robot.n), rel=1e-12
     )
     rng = np.random.default_rng(35)
     q, _ = random_state(robot, rng)

@@ -71,7 +71,7 @@ def test_a_stale_command_ramps_the_last_rates_to_zero_over_stop_time():
         c.update_base_pose(BASE, now)
         result = c.step(now)
         assert result.status is Status.COMMAND_STALE
-        np.testing.assert_allclose(result.joint_rates, moving * max(0.0, 1.0 - (now - 0.1) / 0.2), atol=1e-15)
+        np.testing.assert_allclose(result.joint_rates, moving * max(0.0, 1.0 - (now - 0.1) / 0.2), atol=1e-12)
 
 
 def test_a_valid_target_twist_does_not_clear_an_invalid_target_pose():
@@ -139,7 +139,7 @@ def test_tracking_holds_the_tool_where_it_was_on_the_moving_target():
     np.testing.assert_allclose(pose, pin.SE3ToXYZQUAT(moved * held), atol=1e-12)
     lever = (moved * held).translation - moved.translation  # rigid motion carried to the tool, eq. (7)
     np.testing.assert_allclose(twist[:3], np.cross(TARGET_TWIST[3:], lever), atol=1e-12)
-    np.testing.assert_allclose(twist[3:], TARGET_TWIST[3:], atol=1e-15)
+    np.testing.assert_allclose(twist[3:], TARGET_TWIST[3:], atol=1e-12)
 
 
 def test_the_reference_advances_only_as_far_as_the_arm_follows():

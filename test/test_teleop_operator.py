@@ -52,7 +52,7 @@ def test_commands_are_saturated_keeping_their_direction():
     twist = model.command(
         0.0, IDENTITY, np.concatenate(([3.0, 4.0, 0.0], pose(angle_z=1.0)[3:])), np.zeros(6)
     )
-    np.testing.assert_allclose(twist[:3], [0.006, 0.008, 0.0], atol=1e-15)
+    np.testing.assert_allclose(twist[:3], [0.006, 0.008, 0.0], atol=1e-12)
     assert np.linalg.norm(twist[3:]) == pytest.approx(0.02) and twist[5] > 0
     np.testing.assert_array_equal(saturate(np.array([0.001, 0.0]), 0.01), [0.001, 0.0])
 

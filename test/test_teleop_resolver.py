@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
+from ff_kinematics.fast_linalg import RANK_TOLERANCE
 from ff_kinematics import (
     FreeFloatingRobot,
     TargetSatellite,
@@ -412,9 +413,20 @@ def test_damped_rates_stay_bounded_and_continuous_into_a_singularity(robot):
     jump_fine = np.linalg.norm(np.diff(fine, axis=0), axis=1).max()
     assert jump_fine <= 0.3 * jump_coarse
     assert jump_coarse <= 0.1 * norms.max()  # 0.3 with λ² = λ_max² (1 − (m/m₀)²)
-    # The pure pseudo-inverse (2) blows up on the same path.
+    # The pure pseudo-inverse (2) blows up on the same path, as |v| / sigma_min (numpy's SVD pseudo-inverse,
+    # a second method, agrees wherever J has full rank) ...
     pure, _, _ = rates_along(200, "pure")
-    assert np.linalg.norm(pure[-1]) > 1e3 * norms.max()
+    path = [robot.generalized_jacobian(start + s * (singular - start), BASE) for s in np.linspace(0.0, 1.0, 201)]
+    for jacobian, rates in zip(path[:-1], pure[:-1], strict=True):
+        np.testing.assert_allclose(rates, np.linalg.pinv(jacobian) @ twist, rtol=1e-6, atol=1e-12)
+    left_last, values_last, _ = np.linalg.svd(path[-2])
+    assert np.linalg.norm(pure[-2]) >= abs(left_last[:, -1] @ twist) / values_last[-1] * (1 - 1e-9)
+    assert np.linalg.norm(pure[-2]) > 30 * norms.max()
+    # ... and at the singularity, where (2) does not exist, it is the minimum-norm least-squares solution
+    # on every machine (singular values below RANK_TOLERANCE dropped), never an exception or a blow-up.
+    expected = np.linalg.lstsq(path[-1], twist, rcond=RANK_TOLERANCE)[0]
+    np.testing.assert_allclose(pure[-1], expected, atol=1e-9)
+    assert np.linalg.norm(pure[-1]) < np.linalg.norm(pure[-2])
 
 
 def straight_out_twist(robot, q, base, speed):
@@ -467,7 +479,8 @@ def test_pure_pseudo_inverse_at_an_exact_singularity_halts_without_nan(robot):
     result = resolver.resolve(np.zeros(7), BASE, np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.0]))
     assert np.isfinite(result.joint_rates).all()
     assert (np.abs(result.joint_rates) <= resolver.rate_limits * (1 + 1e-12)).all()
-    assert result.has(Status.HALT_FOR_SINGULARITY) or result.has(Status.JOINT_RATE_SCALED)
+    # Whether a Cholesky of this exactly singular J J^T succeeds depends on the CPU's rounding; the halt does not.
+    assert result.has(Status.HALT_FOR_SINGULARITY) and not result.joint_rates.any()
 
 
 def test_several_conditions_report_the_most_severe(robot):

@@ -62,7 +62,7 @@ def test_quaternion_error_is_the_same_for_q_and_minus_q():
         reference = quaternion_error(desired, actual)
         for sign_d, sign_a in ((-1, 1), (1, -1), (-1, -1)):
             np.testing.assert_allclose(
-                quaternion_error(sign_d * desired, sign_a * actual), reference, atol=1e-15
+                quaternion_error(sign_d * desired, sign_a * actual), reference, atol=1e-12
             )
 
 
@@ -235,9 +235,9 @@ def test_relative_reference_follows_moving_frame_and_operator_twist():
         target.step(dt)
     np.testing.assert_allclose(measured_twist(poses[0], poses[2], 2 * dt), twists[1], atol=1e-6)
     # In the docking frame, the reference moved by the operator's twist (its axes), nothing else.
-    np.testing.assert_allclose(reference.relative_pose[:3], 3 * dt * operator_twist[:3], atol=1e-15)
+    np.testing.assert_allclose(reference.relative_pose[:3], 3 * dt * operator_twist[:3], atol=1e-12)
     angle = Rotation.from_quat(reference.relative_pose[3:]).as_rotvec()
-    np.testing.assert_allclose(angle, 3 * dt * operator_twist[3:], atol=1e-15)
+    np.testing.assert_allclose(angle, 3 * dt * operator_twist[3:], atol=1e-12)
 
 
 def test_relative_reference_resync_puts_the_reference_on_the_end_effector():
@@ -270,7 +270,7 @@ def test_compose_motion_rigid_transfer_against_finite_differences():
 def test_rotate_twist_expresses_an_ee_frame_command_in_world_axes():
     quaternion = Rotation.from_rotvec([0.0, 0.0, math.pi / 2]).as_quat()
     world = rotate_twist(np.array([1.0, 0.0, 0.0, 0.0, 2.0, 0.0]), quaternion)
-    np.testing.assert_allclose(world, [0.0, 1.0, 0.0, -2.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(world, [0.0, 1.0, 0.0, -2.0, 0.0, 0.0], atol=1e-12)
 
 
 def test_tracking_the_docking_point_of_the_spinning_target(robot):

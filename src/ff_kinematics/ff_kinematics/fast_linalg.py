@@ -56,22 +56,44 @@ def svd(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return left, values, right
 
 
+CHOLESKY_SPREAD = 1e-4
+"""Smallest ratio of a Cholesky factor's diagonal (smallest over largest; about the ratio of the extreme
+singular values) at which the factor is used. Below it a factor loses accuracy, and whether one exists at
+all for an exactly singular matrix depends on rounding (it succeeds on one CPU's BLAS kernels and fails on
+another's): there the callers take the SVD, so no verdict hangs on rounding."""
+
+RANK_TOLERANCE = 1e-7
+"""A singular value below ``RANK_TOLERANCE`` times the largest counts as zero: the matrix has lost rank.
+Far above rounding (1e-16) and the 1e-9 to which section 4's singular configurations are solved, and
+far below the singular values the suite works at (the planner stops at a manipulability of 1e-3, a
+ratio of about 1e-3 for tecsas), so the same matrices are singular on every machine."""
+
+
 def sqrt_gram_determinant(matrix: np.ndarray) -> float:
-    """sqrt(det(A A^T)): the product of the Cholesky diagonal of A A^T (LU det if not positive definite)."""
+    """sqrt(det(A A^T)): the product of the Cholesky diagonal of A A^T (of the singular values near rank loss)."""
     return gram_cholesky(matrix)[1]
 
 
 def gram_cholesky(matrix: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """(Cholesky factor of A A^T or None where it is not positive definite, sqrt(det(A A^T))).
+    """(Cholesky factor of A A^T, or None near or at rank loss; sqrt(det(A A^T))).
 
     The factor (upper, ``U^T U = A A^T``) solves with A A^T in :func:`cholesky_solve`; the determinant's
-    root is the product of its diagonal (the LU determinant where there is no factor)."""
-    gram = matrix @ matrix.T
-    factor, info = dpotrf(gram)
-    if info == 0:
+    root is the product of its diagonal. Where A A^T is not positive definite or the factor's diagonal
+    spreads more than :data:`CHOLESKY_SPREAD`, no factor, and the root is the product of A's singular values.
+
+    >>> factor, value = gram_cholesky(np.array([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0]]))
+    >>> factor.diagonal().tolist(), value
+    ([2.0, 3.0], 6.0)
+    >>> gram_cholesky(np.array([[1.0, 0.0], [1.0, 0.0]]))  # rank 1: no factor, on every machine
+    (None, 0.0)
+    """
+    factor = cholesky(matrix @ matrix.T)
+    if factor is not None:
         value = math.prod(factor.diagonal().tolist())  # ndarray.prod costs 1 µs more on 6 numbers
+    elif np.isfinite(matrix).all():
+        value = math.prod(svd(matrix)[1].tolist())
     else:
-        factor, value = None, math.sqrt(max(float(np.linalg.det(gram)), 0.0))
+        value = math.nan
     if not math.isfinite(value):
         raise ValueError("matrix must be finite")
     return factor, value
@@ -86,6 +108,38 @@ def cholesky_solve(factor: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 
 def cholesky(matrix: np.ndarray) -> np.ndarray | None:
-    """Upper Cholesky factor of a symmetric matrix, None if it is not positive definite."""
+    """Upper Cholesky factor of a symmetric matrix; None if it is not positive definite or too close to
+    singular for the factor to be accurate (diagonal spread below :data:`CHOLESKY_SPREAD`)."""
     factor, info = dpotrf(matrix)
-    return factor if info == 0 else None
+    if info != 0:
+        return None
+    diagonal = factor.diagonal().tolist()
+    return factor if min(diagonal) >= CHOLESKY_SPREAD * max(diagonal) else None
+
+
+def least_squares_min_norm(matrix: np.ndarray, rhs: np.ndarray, damping: float = 0.0) -> np.ndarray:
+    """A^T (A A^T + λ² E)^-1 rhs by the SVD A = U diag(s) V^T, which always exists:
+    A^T U diag(1 / (s² + λ²)) U^T rhs, where at λ = 0 singular values below :data:`RANK_TOLERANCE` times
+    the largest count as zero (the minimum-norm least-squares solution: A's Moore-Penrose pseudo-inverse
+    applied to rhs). Formed through A^T, as the Cholesky solution is, so a zero column of A gives exactly 0.
+
+    >>> least_squares_min_norm(np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([1.0, 1.0])).round(12).tolist()
+    [1.0, 0.0]
+    """
+    left, values, _ = svd(matrix)
+    squares = values * values + damping * damping
+    kept = squares > 0.0 if damping != 0.0 else values > RANK_TOLERANCE * values[:1].max(initial=0.0)
+    gains = np.divide(1.0, squares, out=np.zeros_like(values), where=kept)
+    projected = left.T @ rhs
+    return matrix.T @ (left @ (gains[:, None] * projected if projected.ndim == 2 else gains * projected))
+
+
+def rank_deficient(matrix: np.ndarray) -> bool:
+    """Whether a wide matrix has lost row rank: its smallest singular value below :data:`RANK_TOLERANCE`
+    times its largest (or it is all zero).
+
+    >>> rank_deficient(np.array([[1.0, 0.0], [0.0, 1e-12]])), rank_deficient(np.eye(2))
+    (True, False)
+    """
+    values = svd(matrix)[1].tolist()
+    return not values[0] > 0.0 or values[-1] < RANK_TOLERANCE * values[0]

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ff_kinematics.fast_linalg import cholesky_solve, svd
+from ff_kinematics.fast_linalg import cholesky_solve, rank_deficient, svd
 
 
 def _as_wide_jacobian(jacobian) -> np.ndarray:
@@ -21,20 +21,19 @@ def _as_wide_jacobian(jacobian) -> np.ndarray:
 def pseudo_inverse(jacobian) -> np.ndarray:
     """Right pseudo-inverse J† = J^T (J J^T)^-1, paper eq. (2).
 
-    Exists only where J has full row rank; at a singularity raise ValueError (use damped least squares).
+    Exists only where J has full row rank; at a singularity (a singular value below ``RANK_TOLERANCE``
+    times the largest) raise ValueError (use damped least squares).
 
     >>> pseudo_inverse(np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])).round(3).tolist()
     [[1.0, 0.0], [0.0, 0.5], [0.0, 0.0]]
     """
     jacobian = _as_wide_jacobian(jacobian)
-    try:
-        # solve((J J^T), J)^T = J^T (J J^T)^-T and J J^T is symmetric.
-        result = np.linalg.solve(jacobian @ jacobian.T, jacobian).T
-    except np.linalg.LinAlgError:
-        raise ValueError("J J^T is singular: the pseudo-inverse of eq. (2) does not exist here") from None
-    if not np.isfinite(result).all():
-        raise ValueError("jacobian must be finite and of full row rank for eq. (2)")
-    return result
+    if not np.isfinite(jacobian).all():
+        raise ValueError("jacobian must be finite for eq. (2)")
+    if rank_deficient(jacobian):  # at RANK_TOLERANCE, not at rounding: the same verdict on every machine
+        raise ValueError("J J^T is singular: the pseudo-inverse of eq. (2) does not exist here")
+    # solve((J J^T), J)^T = J^T (J J^T)^-T and J J^T is symmetric.
+    return np.linalg.solve(jacobian @ jacobian.T, jacobian).T
 
 
 def null_space_projector(jacobian) -> np.ndarray:

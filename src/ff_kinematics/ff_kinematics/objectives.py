@@ -60,11 +60,6 @@ def manipulability_gradient_from_derivative(
     return value, derivative.reshape(jacobian.shape[1], -1) @ weight.ravel()
 
 
-_CHOLESKY_SPREAD = 1e-4
-"""Smallest ratio of the Cholesky diagonal of J J^T (smallest over largest; about the ratio of J's
-extreme singular values) at which dm/dJ is taken from the factor rather than the SVD."""
-
-
 def manipulability_weight(
     jacobian: np.ndarray, factor: np.ndarray | None = None, value: float | None = None
 ) -> tuple[float, np.ndarray]:
@@ -86,10 +81,8 @@ def manipulability_weight(
         return 0.0, np.zeros(jacobian.shape)
     if value is None:
         factor, value = gram_cholesky(jacobian)
-    if factor is not None:
-        diagonal = factor.diagonal().tolist()
-        if min(diagonal) >= _CHOLESKY_SPREAD * max(diagonal):
-            return value, cholesky_solve(factor, jacobian) * value
+    if factor is not None:  # gram_cholesky gives none near rank loss, where it loses accuracy
+        return value, cholesky_solve(factor, jacobian) * value
     left, values, right = svd(jacobian)
     values = values.tolist()
     return math.prod(values), (left * _products_of_others(values)) @ right

@@ -41,7 +41,13 @@ from ff_kinematics import (
     manipulability_weight,
 )
 from ff_kinematics.conventions import QUATERNION_TOLERANCE, normalized_pose
-from ff_kinematics.fast_linalg import cholesky, cholesky_solve, gram_cholesky
+from ff_kinematics.fast_linalg import (
+    cholesky,
+    cholesky_solve,
+    gram_cholesky,
+    least_squares_min_norm,
+    rank_deficient,
+)
 from ff_kinematics.inverse_kinematics import null_space_basis
 from ff_kinematics.objectives import distance_gradient_at
 from ff_kinematics.parameters import check_fields, parameter
@@ -117,19 +123,24 @@ def damped_least_squares(
     """J^T (J J^T + λ² E)^-1 r, the damped form of the pseudo-inverse (2) applied to r; λ = 0 is (2).
 
     The minimiser of |J x − r|² + λ² |x|², bounded by |r|/(2λ) where J loses rank. ``rhs`` may hold
-    several right-hand sides as columns (one factorisation for all). Solved by Cholesky; at λ = 0 the
-    caller may pass the factor of J J^T it has (:func:`~ff_kinematics.fast_linalg.gram_cholesky`).
-    ValueError at λ = 0 where J J^T is singular: (2) does not exist there.
+    several right-hand sides as columns (one factorisation for all). Solved by Cholesky where J J^T + λ²E
+    is well conditioned (at λ = 0 the caller may pass the factor of J J^T it has,
+    :func:`~ff_kinematics.fast_linalg.gram_cholesky`), otherwise by the SVD, which always exists: at λ = 0
+    and a singularity, where (2) does not, the minimum-norm least-squares solution (J's Moore-Penrose
+    pseudo-inverse, singular values below ``RANK_TOLERANCE`` σ_max counted as zero). Never raises for a
+    finite J.
+
+    >>> damped_least_squares(np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([1.0, 1.0]), 0.0).round(12).tolist()
+    [1.0, 0.0]
     """
-    normal = None
-    if damping == 0.0 and gram_factor is None:
+    factor = gram_factor
+    if factor is None or damping != 0.0:
         normal = jacobian @ jacobian.T
-    elif damping != 0.0:
-        normal = jacobian @ jacobian.T
-        normal.flat[:: normal.shape[0] + 1] += damping * damping
-    factor = gram_factor if normal is None else cholesky(normal)
+        if damping != 0.0:
+            normal.flat[:: normal.shape[0] + 1] += damping * damping
+        factor = cholesky(normal)
     if factor is None:
-        raise ValueError("J J^T is singular: the pseudo-inverse of eq. (2) does not exist here")
+        return least_squares_min_norm(jacobian, rhs, damping)
     return jacobian.T @ cholesky_solve(factor, rhs)
 
 
@@ -676,12 +687,13 @@ class Resolver:
                 if damping > 0.0 and complete_phi is not None:
                     phi, complete_phi = complete_phi(), None
             bias = phi if free is None else phi * free
-            try:
-                # J J^T's factor serves (2) while no joint is locked; damped or locked: a new one.
-                reuse = factor if free is None and damping == 0.0 else None
-                rates, null_rates = redundant_joint_rates(task, ee_twist, bias, damping, reuse)
-            except ValueError:  # the pure pseudo-inverse (2) does not exist at this singularity
+            # J J^T's factor serves (2) while no joint is locked; damped or locked: a new one.
+            reuse = factor if free is None and damping == 0.0 else None
+            if damping == 0.0 and reuse is None and rank_deficient(task):
+                # The pure pseudo-inverse (2) does not exist at this singularity (judged at RANK_TOLERANCE,
+                # so on every machine alike): halt rather than drop the lost direction of the command.
                 return self._zero_rates.copy(), 0.0, free, flags | _flag(Status.HALT_FOR_SINGULARITY)
+            rates, null_rates = redundant_joint_rates(task, ee_twist, bias, damping, reuse)
             share = max(map(abs, (null_rates * self._inverse_rate_limits).tolist()))
             if share > config.null_space_share:
                 null_rates = null_rates * (config.null_space_share / share)

@@ -149,7 +149,7 @@ def test_objectives_change_the_joint_rates_but_not_the_twist(robot):
         jacobian = robot.generalized_jacobian(q, BASE)
         np.testing.assert_allclose(jacobian @ a.joint_rates, jacobian @ b.joint_rates, atol=1e-10)
         # b is the minimum-norm solution: anything else achieving the twist is longer.
-        assert np.linalg.norm(b.joint_rates) <= np.linalg.norm(a.joint_rates) + 1e-15
+        assert np.linalg.norm(b.joint_rates) <= np.linalg.norm(a.joint_rates) * (1 + 1e-12)
 
 
 def _strong_null_space_start(robot, gradient_of, count=60):

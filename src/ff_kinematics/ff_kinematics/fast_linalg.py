@@ -84,8 +84,9 @@ def gram_cholesky(matrix: np.ndarray) -> tuple[np.ndarray | None, float]:
     >>> factor, value = gram_cholesky(np.array([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0]]))
     >>> factor.diagonal().tolist(), value
     ([2.0, 3.0], 6.0)
-    >>> gram_cholesky(np.array([[1.0, 0.0], [1.0, 0.0]]))  # rank 1: no factor, on every machine
-    (None, 0.0)
+    >>> factor, value = gram_cholesky(np.array([[1.0, 0.0], [1.0, 0.0]]))  # rank 1: no factor, on every machine
+    >>> factor is None, abs(value) < 1e-12
+    (True, True)
     """
     factor = cholesky(matrix @ matrix.T)
     if factor is not None:

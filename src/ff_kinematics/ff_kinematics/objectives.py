@@ -73,7 +73,7 @@ def manipulability_weight(
 
     >>> jacobian = np.array([[2.0, 0.0, 0.0], [0.0, 3.0, 0.0]])
     >>> value, weight = manipulability_weight(jacobian)
-    >>> value, weight.tolist()  # m = 2 * 3; dm/dJ11 = 3, dm/dJ22 = 2
+    >>> value, weight.round(12).tolist()  # m = 2 * 3; dm/dJ11 = 3, dm/dJ22 = 2 (to rounding: BLAS kernels differ)
     (6.0, [[3.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
     """
     n = jacobian.shape[1]

@@ -72,14 +72,14 @@ hostile: build
 
 # The capture envelope of tecsas for the paper's target (issue 14), ~2-4 min on 2 cores: docs/envelope.*
 # (cached in ~/.cache/ff/envelope: a rerun or an extended grid computes only new points).
-# make envelope SCHEDULER=tcp://HOST:PORT runs it on a Dask cluster (README: the capture envelope).
+# make envelope SCHEDULER=tcp://HOST:PORT runs it on a Dask cluster (docs/envelope.md).
 ENVELOPE_GRID = --spin-rates 0,1,2,3,4,5,6,7,8,10 --spin-axis 0,0,1 --tumble 0.2,0,1 --tumble 0.5,0,1
 envelope: build
 	$(ROS_ENV) && ff envelope $(ENVELOPE_GRID) --no-figure4 --samples 3 $(if $(SCHEDULER),--scheduler $(SCHEDULER)) \
 		--json docs/envelope.json --csv docs/envelope.csv --png docs/envelope.png
 
 bench: build browser
-	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python bench/run_all.py
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python bench/run_all.py --markdown docs/benchmarks.md
 
 lint: venv
 	$(VENV)/bin/ruff check src test bench tools

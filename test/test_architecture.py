@@ -1,7 +1,7 @@
 """House rules that code review alone would let slip: the layers' arrows, every import declared in its
 package.xml, the cores free of ROS, and the ``ff`` command where users find it.
 
-Layers, bottom to top (DESIGN.md): interfaces (ff_msgs, ff_msgs_py) <- cores (ff_kinematics <- ff_teleop
+Layers, bottom to top (docs/architecture.md, whose table is ARROWS): interfaces (ff_msgs, ff_msgs_py) <- cores (ff_kinematics <- ff_teleop
 <- ff_planner; no ROS, no nodes) <- nodes (``<core>.nodes``, ff_bag) <- bring-up (ff_bringup, ff_console).
 An import is every ``import`` and ``from ... import`` (at module level or inside a function),
 ``importlib.import_module("...")`` / ``runpy.run_module("...")`` with a literal name, and any string
@@ -184,6 +184,25 @@ def test_arrow_table_points_down():
         if allowed != EVERY_PART:
             upward = sorted(target for target in allowed if target not in rows[:index])
             assert not upward, f"{row} may import {upward}: an arrow up the table"
+
+
+def docs_arrow_table() -> dict[str, tuple[int, set[str] | str, bool]]:
+    """The layer table of docs/architecture.md, read as ARROWS is written."""
+    layers = {"interfaces": INTERFACES, "core": CORE, "nodes": NODES, "bring-up": BRINGUP}
+    rows = {}
+    for line in (REPO / "docs/architecture.md").read_text().splitlines():
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        if len(cells) != 4 or cells[0] not in layers:
+            continue
+        layer, part, imports, ros = cells
+        allowed = EVERY_PART if imports == "everything" else set(imports.split("`")[1::2])
+        rows[part.split("`")[1]] = (layers[layer], allowed, ros == "yes")
+    return rows
+
+
+def test_docs_table_is_the_arrow_table():
+    """docs/architecture.md is where a reader learns the arrows: it must say what this test enforces."""
+    assert docs_arrow_table() == ARROWS, "docs/architecture.md's layer table differs from ARROWS"
 
 
 def test_every_import_follows_the_arrows():

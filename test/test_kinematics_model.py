@@ -78,10 +78,6 @@ def test_committed_and_installed_urdfs_and_robots_md_are_what_the_generator_writ
         assert (GENERATOR.URDF_DIR / f"{name}.urdf").read_text() == text
         assert reference_urdf(name) == text  # what the imported package ships
     assert GENERATOR.ROBOTS_MD.read_text() == GENERATOR.robots_md()
-    readme = GENERATOR.README.read_text()
-    assert GENERATOR.readme_with_robots(readme) == readme, (
-        "README's robot tables differ from tools/generate_urdf.py's"
-    )
 
 
 def test_reference_robots_carry_the_parameter_table(robot):

@@ -41,13 +41,15 @@ def format_table(rows: list[dict]) -> str:
 
 
 def markdown_table(rows: list[dict]) -> str:
-    """The rows as a Markdown table: every key of any row a column, in first-seen order; ``|`` escaped."""
+    """The rows as a Markdown table: every key of any row a column, in first-seen order; ``|`` and ``*``
+    escaped (a cell is one table cell, and J* no emphasis)."""
     if not rows:
         return "(no rows)"
     columns = _columns(rows)
 
     def line(cells) -> str:
-        return "| " + " | ".join(_cell(cell).replace("|", "\\|").replace("\n", " ") for cell in cells) + " |"
+        escaped = (_cell(cell).replace("|", "\\|").replace("*", "\\*").replace("\n", " ") for cell in cells)
+        return "| " + " | ".join(escaped) + " |"
 
     return "\n".join(
         [line(columns), "|" + "---|" * len(columns)] + [line(row.get(c, "") for c in columns) for row in rows]

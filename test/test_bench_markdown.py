@@ -11,19 +11,19 @@ _SPEC.loader.exec_module(run_all)
 
 
 def cells(markdown_line: str) -> list[str]:
-    """A Markdown table row's cells, ``\\|`` read back as ``|``."""
+    """A Markdown table row's cells, ``\\|`` and ``\\*`` read back as ``|`` and ``*``."""
     marker = "\0"
     inner = markdown_line.replace("\\|", marker).strip().removeprefix("|").removesuffix("|")
-    return [cell.strip().replace(marker, "|") for cell in inner.split("|")]
+    return [cell.strip().replace(marker, "|").replace("\\*", "*") for cell in inner.split("|")]
 
 
 def test_markdown_table_has_every_key_as_a_column_and_survives_pipes():
-    rows = [{"run": "a | b", "wall (s)": 1.23456}, {"run": "c", "load": 2}]
+    rows = [{"run": "a | b", "wall (s)": 1.23456}, {"run": "J* c", "load": 2}]
     lines = run_all.markdown_table(rows).splitlines()
     assert cells(lines[0]) == ["run", "wall (s)", "load"]
     assert set(lines[1]) <= set("|-") and lines[1].count("|") == 4
     assert cells(lines[2]) == ["a | b", "1.235", ""]
-    assert cells(lines[3]) == ["c", "", "2"]
+    assert cells(lines[3]) == ["J* c", "", "2"] and "J\\* c" in lines[3]
     assert len(lines) == 4
 
 

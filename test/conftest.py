@@ -9,6 +9,11 @@ import random
 
 if "ROS_DOMAIN_ID" not in os.environ:
     os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 200))
+# pytest-xdist's workers (gw0, gw1, ...) inherit the run's domain: each takes its own, 101 apart, within
+# the 1-232 that Fast DDS's default port mapping allows, so two workers' nodes never hear each other.
+if worker := os.environ.get("PYTEST_XDIST_WORKER"):
+    index = int(worker.removeprefix("gw"))
+    os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) - 1 + 101 * index) % 232 + 1)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 # The singular-regions cache (ff_kinematics.singular_regions.cache) of this run: never the user's.

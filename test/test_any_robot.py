@@ -221,20 +221,35 @@ def test_a_tool_axis_twist_named_by_the_tool_frame_moves_the_tool_so(suite):
     wait_for_publishers(node, "/ff_teleop/status")
     command = np.array([0.004, -0.002, 0.0015, 0.0, 0.004, -0.003])
 
-    def commanding():
-        message = TwistStamped(twist=array_to_twist(command))
+    def sending(twist):
+        message = TwistStamped(twist=array_to_twist(twist))
         message.header.stamp = node.get_clock().now().to_msg()
         message.header.frame_id = made.ee_frame  # the tool frame's own name, not "ee"
         twist_pub.publish(message)
-        return len(states) >= 150
+        return True
 
-    spin_until(node, lambda: commanding() and statuses and statuses[-1].code == TeleopStatus.NO_WARNING,
-               timeout=40, what="ff_teleop commanding")  # fmt: skip
-    states.clear()
-    spin_until(node, commanding, timeout=40, what="1.5 s of commanding")
-    assert statuses[-1].code == TeleopStatus.NO_WARNING, statuses[-1].text
+    # Ready with the arm at rest: a zero twist answered without warning (a moving wait would carry the arm
+    # as far as this machine's load makes the wait long, towards its limits and singularities).
+    spin_until(node, lambda: sending(np.zeros(6)) and statuses and statuses[-1].code == TeleopStatus.NO_WARNING,
+               timeout=40, what="ff_teleop ready")  # fmt: skip
+    for _ in range(3):  # a window in which no process of this loaded machine stalled (stale warnings)
+        states.clear()
+        statuses.clear()
+        spin_until(
+            node, lambda: sending(command) and len(states) >= 150, timeout=40, what="1.5 s of commanding"
+        )
+        steps = [
+            (s, joint_state_to_arrays(s, robot.joint_names)[0]) for s in states[-80:] if _stamp(s) in poses
+        ]
+        assert len(steps) > 40, f"{len(steps)} of the last 80 joint states have their base pose"
+        window = [s for s in statuses if _stamp(s) >= _stamp(steps[0][0]) - 100_000_000]
+        warned = {s.text for s in window if s.code != TeleopStatus.NO_WARNING}
+        assert all("stale" in text for text in warned), warned  # only a stall's safety reaction is retried
+        if not warned:
+            break
+    else:
+        raise AssertionError(f"three windows of commanding, each with a stale warning: {warned}")
     measured = []
-    steps = [(s, joint_state_to_arrays(s, robot.joint_names)[0]) for s in states[-80:] if _stamp(s) in poses]
     for (a, q_a), (b, q_b) in itertools.pairwise(steps):
         dt = (_stamp(b) - _stamp(a)) * 1e-9
         start = pin.XYZQUATToSE3(robot.ee_pose(q_a, pose_to_array(poses[_stamp(a)])))

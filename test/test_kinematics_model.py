@@ -394,7 +394,7 @@ def test_data_of_another_robot_is_refused(robot):
             lambda r: FreeFloatingRobot.from_urdf_string(reference_urdf("tecsas"), ee_frame="tool"),
             "no frame 'tool'",
         ),
-        (lambda r: FreeFloatingRobot.from_urdf_string("<robot"), "cannot parse URDF"),
+        (lambda r: FreeFloatingRobot.from_urdf_string("<robot"), "not well-formed XML"),
         (lambda r: ff_kinematics.attach_payload(r, -1.0, np.zeros(3), np.eye(3)), "mass must be a positive"),
         (lambda r: ff_kinematics.attach_payload(r, 1.0, np.zeros(3), np.diag([1.0, 1.0, 3.0])), "triangle"),
         (

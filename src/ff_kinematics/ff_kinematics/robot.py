@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from ff_kinematics.conventions import QUATERNION_TOLERANCE, as_pose, as_vector, se3_to_pose, skew
+from ff_kinematics.description import build_models, read_description
 from ff_kinematics.fast_linalg import factor_and_solve, solve, solve_factored
 
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -208,17 +209,12 @@ class FreeFloatingRobot:
     @classmethod
     def from_urdf(cls, path, ee_frame: str = "ee") -> FreeFloatingRobot:
         """Load a URDF whose root link is the spacecraft base; a free-flyer root joint is added."""
-        with open(path) as stream:
-            return cls.from_urdf_string(stream.read(), ee_frame)
+        return cls.from_urdf_string(read_description("URDF", path), ee_frame)
 
     @classmethod
     def from_urdf_string(cls, xml: str, ee_frame: str = "ee") -> FreeFloatingRobot:
-        """As :meth:`from_urdf`, from the URDF text."""
-        try:
-            model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
-            collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
-        except (RuntimeError, ValueError) as error:
-            raise ValueError(f"cannot parse URDF: {error}") from None
+        """As :meth:`from_urdf`, from the URDF text (checked first: :mod:`ff_kinematics.description`)."""
+        model, collision = build_models(xml)
         return cls(model, ee_frame, collision, urdf=xml)
 
     @classmethod

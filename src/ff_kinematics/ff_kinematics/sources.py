@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from ff_kinematics.description import read_description
 from ff_kinematics.parameters import check_fields, default_of, parameter
 from ff_kinematics.robot import REFERENCE_ROBOTS, FreeFloatingRobot, reference_urdf
 from ff_kinematics.target import TargetSatellite
@@ -28,7 +29,7 @@ class RobotSource:
 
     def urdf(self) -> str:
         """The URDF text (what ``/robot_description`` carries)."""
-        return read_file("urdf_path", self.urdf_path) if self.urdf_path else reference_urdf(self.robot)
+        return read_description("urdf_path", self.urdf_path) if self.urdf_path else reference_urdf(self.robot)
 
     def load(self) -> FreeFloatingRobot:
         if self.urdf_path:
@@ -53,26 +54,10 @@ class TargetSource:
 
     def urdf(self) -> str:
         """The URDF text."""
-        return read_file("target_urdf", self.target_urdf) if self.target_urdf else reference_urdf("target")
+        return read_description("target_urdf", self.target_urdf) if self.target_urdf else reference_urdf("target")
 
     def load(self) -> TargetSatellite:
         fields = {"grasp_orientation": self.grasp_orientation}
         if self.target_urdf:
             return TargetSatellite.from_urdf_string(self.urdf(), **fields)
         return TargetSatellite.reference(**fields)
-
-
-MAX_URDF_BYTES = 64 * 2**20
-"""The largest URDF read (the reference robots' are 10 kB)."""
-
-
-def read_file(parameter_name: str, path: str) -> str:
-    """The text of the file a parameter names; ValueError naming the parameter if it cannot be read."""
-    try:
-        with open(path, "rb") as stream:
-            data = stream.read(MAX_URDF_BYTES + 1)
-        if len(data) > MAX_URDF_BYTES:
-            raise ValueError(f"larger than {MAX_URDF_BYTES // 2**20} MiB")
-        return data.decode()
-    except (OSError, ValueError) as error:  # UnicodeDecodeError is a ValueError
-        raise ValueError(f"{parameter_name} {path!r}: {getattr(error, 'strerror', None) or error}") from None

@@ -21,6 +21,7 @@ from ff_kinematics.conventions import (
     pose_to_se3,
     se3_to_pose,
 )
+from ff_kinematics.description import build_models, read_description
 from ff_kinematics.lie import rkmk_step, so3_bracket, tableau
 from ff_kinematics.robot import reference_urdf
 
@@ -69,17 +70,12 @@ class TargetSatellite:
     def from_urdf(cls, path, docking_frame: str = "docking_point", **fields) -> TargetSatellite:
         """Load a one-body URDF (fixed children allowed) with a ``docking_frame``; ``fields`` (e.g.
         ``grasp_orientation``) as the constructor takes them."""
-        with open(path) as stream:
-            return cls.from_urdf_string(stream.read(), docking_frame, **fields)
+        return cls.from_urdf_string(read_description("target URDF", path), docking_frame, **fields)
 
     @classmethod
     def from_urdf_string(cls, xml: str, docking_frame: str = "docking_point", **fields) -> TargetSatellite:
-        """As :meth:`from_urdf`, from the URDF text."""
-        try:
-            model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
-            collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
-        except (RuntimeError, ValueError) as error:
-            raise ValueError(f"cannot parse target URDF: {error}") from None
+        """As :meth:`from_urdf`, from the URDF text (checked first: :mod:`ff_kinematics.description`)."""
+        model, collision = build_models(xml)
         if model.njoints != 2:
             raise ValueError("the target URDF must describe a single rigid body (only fixed joints)")
         if not model.existFrame(docking_frame):

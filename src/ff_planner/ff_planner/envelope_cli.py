@@ -115,7 +115,9 @@ def build(args):
     else:
         fields["robot"] = args.robot
     if args.target_urdf:
-        fields["target_urdf"] = pathlib.Path(args.target_urdf).read_text()
+        from ff_kinematics.description import read_description
+
+        fields["target_urdf"] = read_description("--target-urdf", args.target_urdf)
     if args.target_inertia:
         fields["target_inertia"] = _vector(args.target_inertia, 9, "--target-inertia")
     optional = {

@@ -217,8 +217,8 @@ class ConsoleNode(Node):
     def on_robot_description(self, message: String) -> None:
         try:
             robot = FreeFloatingRobot.from_urdf_string(message.data, self.params["ee_frame"])
-        except ValueError as error:
-            self.reject(f"robot_description rejected: {error}")
+        except ValueError as error:  # the robot drawn and commanded so far stays
+            self.refuse_description(f"robot_description rejected: {error}")
             return
         self.robot, self.robot_xml = robot, message.data
         self.state = None
@@ -230,10 +230,15 @@ class ConsoleNode(Node):
                 message.data, grasp_orientation=self.params["grasp_orientation"]
             )
         except ValueError as error:
-            self.reject(f"target_description rejected: {error}")
+            self.refuse_description(f"target_description rejected: {error}")
             return
         self.target_xml = message.data
         self.setup_scene()
+
+    def refuse_description(self, reason: str) -> None:
+        """A description refused (ff_kinematics.description): logged, and shown on every page."""
+        self.reject(reason)
+        self.server.update("rejected", {"reason": reason})
 
     def setup_scene(self) -> None:
         if self.robot is None or self.satellite is None:

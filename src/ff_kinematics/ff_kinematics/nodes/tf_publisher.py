@@ -15,11 +15,11 @@ The computation is :class:`ff_kinematics.frames.LinkTree`; this module only tran
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 from geometry_msgs.msg import TransformStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
+from ff_kinematics.description import build_models
 from ff_kinematics.frames import WORLD_FRAME, LinkTree
 from ff_kinematics.robot import FreeFloatingRobot
 from tf2_msgs.msg import TFMessage
@@ -55,11 +55,7 @@ class TfPublisher:
         self.robot = robot
         self.world_frame = world_frame
         self.chaser = LinkTree(robot.model)
-        try:
-            target_model = pin.buildModelFromXML(target_xml, pin.JointModelFreeFlyer())
-        except (RuntimeError, ValueError) as error:
-            raise ValueError(f"cannot parse the target URDF: {error}") from None
-        self.target = LinkTree(target_model)
+        self.target = LinkTree(build_models(target_xml)[0])
         self.tf_pub = node.create_publisher(TFMessage, TF_TOPIC, TF_QOS)
         self.static_pub = node.create_publisher(TFMessage, TF_STATIC_TOPIC, LATCHED_QOS)
         node.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, LATCHED_QOS).publish(String(data=robot_xml))

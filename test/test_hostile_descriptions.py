@@ -163,6 +163,53 @@ LARGE_CASES = {
 }
 
 
+def _collision_mesh(root):
+    geometry = element(root, "link", "link2").find("collision/geometry")
+    geometry.remove(geometry[0])
+    ElementTree.SubElement(geometry, "mesh", filename="/dev/zero")
+
+
+def _retype(root, joint, kind):
+    element(root, "joint", joint).set("type", kind)
+
+
+def _second_root(root):
+    ElementTree.SubElement(root, "link", name="stray")
+
+
+def _cycle(root):
+    element(root, "joint", "joint1").find("parent").set("link", "link7")
+
+
+def _duplicate_link(root):
+    root.append(ElementTree.fromstring('<link name="link3"/>'))
+
+
+STRUCTURE_CASES = {
+    "collision mesh": (_collision_mesh, ("link 'link2'", "<mesh>", "collision geometry must be")),
+    "floating joint": (lambda r: _retype(r, "joint3", "floating"), ("joint 'joint3'", "type must be")),
+    "two roots": (_second_root, ("2 root links",)),
+    "cycle": (_cycle, ("link 'link1'", "cycle")),
+    "duplicate link": (_duplicate_link, ("link 'link3'", "two links")),
+    "unknown parent": (
+        lambda r: element(r, "joint", "joint2").find("parent").set("link", "nowhere"),
+        ("joint 'joint2'", "parent must be a link"),
+    ),
+    "two inertials": (
+        lambda r: element(r, "link", "link2").append(element(r, "link", "link3").find("inertial")),
+        ("link 'link2'", "2 <inertial> elements"),
+    ),
+}
+
+
+@pytest.mark.parametrize("case", STRUCTURE_CASES, ids=list(STRUCTURE_CASES))
+def test_malformed_structures_are_refused_naming_the_element(case):
+    change, expected = STRUCTURE_CASES[case]
+    reason = refusal(mutated(change))
+    for fragment in expected:
+        assert fragment in reason, (case, reason)
+
+
 @pytest.mark.parametrize("case", LARGE_CASES, ids=list(LARGE_CASES))
 def test_large_descriptions_are_refused_before_anything_grows_with_them(case):
     make, expected = LARGE_CASES[case]
@@ -312,6 +359,42 @@ def test_generated_mutations_are_refused_naming_the_element_or_loaded_as_written
         assert (robot.lower[k], robot.upper[k]) == pytest.approx(tuple(value), rel=1e-12)
     else:
         assert robot.velocity_limits[k] == pytest.approx(value, rel=1e-12)
+
+
+_HOSTILE_TEXT = st.one_of(
+    st.sampled_from(["", "0 0 0", "nan", "inf", "-1", "1e300", "1e-300", "0x10", "1_0", "1 2", "a", "&amp;"]),
+    st.text(max_size=12),
+)
+
+
+@st.composite
+def structural_mutations(draw):
+    """The reference arm with one element removed or duplicated, or one attribute set to hostile text."""
+    root = reference_tree()
+    elements = [(parent, child) for parent in root.iter() for child in parent]
+    parent, child = draw(st.sampled_from(elements))
+    kind = draw(st.sampled_from(["remove", "duplicate", "attribute"]))
+    if kind == "remove":
+        parent.remove(child)
+    elif kind == "duplicate":
+        parent.append(ElementTree.fromstring(ElementTree.tostring(child)))
+    else:
+        name = draw(st.sampled_from(sorted(child.attrib) or ["name"]))
+        child.set(name, draw(_HOSTILE_TEXT).replace("\x00", ""))
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+@generated(quick=60, exhaustive=3000)
+@given(text=structural_mutations())
+def test_generated_structural_mutations_are_refused_in_one_line_or_load(text):
+    """Anything else (a traceback, a RuntimeError, a crash) fails; an accepted robot answers J*."""
+    try:
+        robot = FreeFloatingRobot.from_urdf_string(text)
+    except ValueError as error:
+        assert str(error) and "\n" not in str(error) and len(str(error)) < 600, str(error)
+        return
+    jacobian = robot.generalized_jacobian(np.zeros(robot.n), [0, 0, 0, 0, 0, 0, 1])
+    assert np.isfinite(jacobian).all()
 
 
 # ----------------------------------------------------------------------------- processes

@@ -64,7 +64,8 @@ MAX_INERTIA = MAX_MASS * MAX_LENGTH**2
 AXIS_NORM = (1e-3, 1e3)
 """The norms a joint axis may have (Pinocchio normalises it; 1e-200 it would keep unnormalised)."""
 MOVING_TYPES = ("revolute", "continuous", "prismatic")
-JOINT_TYPES = (*MOVING_TYPES, "fixed", "floating", "planar")
+JOINT_TYPES = (*MOVING_TYPES, "fixed")
+"""The joint types the suite models (a floating or planar joint inside the arm is not a manipulator's)."""
 GEOMETRIES = {"box": ("size",), "cylinder": ("radius", "length"), "sphere": ("radius",)}
 """The collision primitives and their size attributes. Meshes are refused: a mesh names a file the
 description's publisher chooses, which this process would then read (any size, or a device)."""
@@ -115,6 +116,11 @@ _COUNTED = {  # (parent tag, tag) -> (what, bound) of the elements counted as th
 _CHUNK = 1 << 16
 
 
+def _tag(name: str) -> str:
+    """``<name>``, a long name cut (an XML name has no quotes or spaces to escape)."""
+    return f"<{name[:40]}{'…' if len(name) > 40 else ''}>"
+
+
 def _parse(text: str) -> _Element:
     """The XML tree of ``text``, refused past the size, element, depth and count bounds as it is read
     (fed in 64 KiB pieces: expat stops at the piece where a bound is passed)."""
@@ -135,7 +141,7 @@ def _parse(text: str) -> _Element:
         if elements > MAX_XML_ELEMENTS:
             raise DescriptionError(f"description: more than {MAX_XML_ELEMENTS} XML elements")
         if len(stack) > MAX_XML_DEPTH:
-            raise DescriptionError(f"<{brief(tag, 40)}>: XML nested deeper than {MAX_XML_DEPTH} elements")
+            raise DescriptionError(f"{_tag(tag)}: XML nested deeper than {MAX_XML_DEPTH} elements")
         parent = stack[-1].tag
         key = (parent, "moving joint" if tag == "joint" and attributes.get("type") in MOVING_TYPES else tag)
         if key in counts and (parent != "link" or len(stack) == 3):
@@ -161,7 +167,7 @@ def _parse(text: str) -> _Element:
         raise DescriptionError(f"description: not well-formed XML ({error})") from None
     (root,) = stack[0].children
     if root.tag != "robot" or len(stack) != 1:
-        raise DescriptionError(f"<{brief(root.tag, 40)}>: the root element of a URDF must be <robot>")
+        raise DescriptionError(f"{_tag(root.tag)}: the root element of a URDF must be <robot>")
     return root
 
 
@@ -238,7 +244,7 @@ def _check_geometry(element: _Element, where: str) -> None:
         return  # drawn, never built: only its origin matters here (meshes are the viewer's business)
     if shape.tag not in GEOMETRIES:
         raise DescriptionError(
-            f"{where} <{brief(shape.tag, 40)}>: collision geometry must be one of {sorted(GEOMETRIES)} "
+            f"{where} {_tag(shape.tag)}: collision geometry must be one of {sorted(GEOMETRIES)} "
             "(meshes are not read: their file is the publisher's choice)"
         )
     for attribute in GEOMETRIES[shape.tag]:

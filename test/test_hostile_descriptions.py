@@ -405,6 +405,12 @@ def bad_files(tmp_path_factory):
         "zero_axis": mutated(ISSUE_CASES["zero axis"][0]),
         "velocity_0": mutated(ISSUE_CASES["velocity 0"][0]),
         "chain_5000": chain(5000),
+        "mass_-5": mutated(ISSUE_CASES["mass -5"][0]),
+        "mimic": mutated(ISSUE_CASES["mimic"][0]),
+        "boxes_4000": chain(7, boxes=4000),
+        "target_without_inertial": reference_urdf("target")
+        .replace("<inertial>", "<!--")
+        .replace("</inertial>", "-->"),
     }
     paths = {}
     for name, text in files.items():
@@ -422,12 +428,22 @@ NODE_FILE_CASES = [
     ("ff_teleop", "teleop_node", "chain_5000", ("more than 64 moving joints",)),
     ("ff_teleop", "teleop_node", "velocity_0", ("joint 'joint7'", "velocity limit")),
     ("ff_kinematics", "kinematics_node", "65MB", ("larger than 4 MiB",)),
+    ("ff_kinematics", "sim_node", "mass_-5", ("link 'link3'", "mass must be positive")),
+    ("ff_planner", "planner_node", "mimic", ("joint 'joint2'", "mimic")),
+    ("ff_kinematics", "scripted_joint_motion", "boxes_4000", ("more than 64 <collision>",)),
+    ("ff_teleop", "operator_station", "zero_axis", ("joint 'joint3'", "axis")),
+]
+TARGET_FILE_CASES = [
+    ("ff_kinematics", "sim_node", "target_without_inertial", ("link 'target'", "no <inertial>")),
+    ("ff_kinematics", "kinematics_node", "target_without_inertial", ("link 'target'", "no <inertial>")),
 ]
 
 
-def test_nodes_with_a_bad_urdf_path_exit_2_with_the_line(bad_files):
+def test_nodes_with_a_bad_urdf_path_or_target_urdf_exit_2_with_the_line(bad_files):
     cases = [(p, n, ["-p", f"urdf_path:={bad_files[f]}"]) for p, n, f, _ in NODE_FILE_CASES]
-    for (_, name, file, expected), (reason, took) in zip(NODE_FILE_CASES, node_refusals(cases), strict=True):
+    cases += [(p, n, ["-p", f"target_urdf:={bad_files[f]}"]) for p, n, f, _ in TARGET_FILE_CASES]
+    expectations = NODE_FILE_CASES + TARGET_FILE_CASES
+    for (_, name, file, expected), (reason, took) in zip(expectations, node_refusals(cases), strict=True):
         for fragment in expected:
             assert fragment in reason, (name, file, reason)
         assert took < TOOL_BOUND

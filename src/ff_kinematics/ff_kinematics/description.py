@@ -359,12 +359,12 @@ def check_description(text: str) -> Description:
     # The body each link belongs to: its nearest ancestor (itself included) that a moving joint (or
     # nothing: the root) attaches.
     massive: set[str] = set()
-    bodies: set[str] = set()
+    bodies: dict[str, None] = {}  # in the file's order: the same description, the same refusal
     for name, link in links.items():
         current = name
         while current in parent_of and joints[parent_of[current][1]].attributes["type"] not in MOVING_TYPES:
             current = parent_of[current][0]
-        bodies.add(current)
+        bodies[current] = None
         if any(child.tag == "inertial" for child in link.children):
             massive.add(current)
     for body in bodies:
@@ -372,7 +372,7 @@ def check_description(text: str) -> Description:
             how = (
                 "the root link (the base moves)"
                 if body not in parent_of
-                else (f"moved by joint {brief(parent_of[body][1], 60)}")
+                else f"moved by joint {brief(parent_of[body][1], 60)}"
             )
             raise DescriptionError(
                 f"link {brief(body, 60)}: {how} has no <inertial>, nor do the links fixed to it; a body that "

@@ -1,7 +1,8 @@
 """``make hostile``: the hostile-input suite exhaustively (``FF_HOSTILE=exhaustive``: random seeds and
 many more generated cases per property than ``make test`` runs), then the measurements of
 docs/hostile_input.md that are not pass/fail: ff_teleop's command rate and ff_kinematics' answers under
-a flood of 100,000-name joint states, and a burst of 2,000 ``~/pause`` calls.
+a flood of 100,000-name joint states, a burst of 2,000 ``~/pause`` calls, and the load time and memory of
+the largest robot description the bounds accept.
 
     cd test && python -m hostile            (or `make hostile` from the repository)
 """
@@ -29,6 +30,9 @@ def main() -> int:
     print("\n2,000 ~/pause calls at once (hostile/service_burst.py):")
     for row in service_burst.measure():
         print(" ", row)
+    print("\nThe largest robot description the bounds accept (hostile/descriptions.py):")
+    print(" ", subprocess.run([sys.executable, "-m", "hostile.descriptions"], capture_output=True, text=True,
+                              cwd=HERE.parent).stdout.strip())  # fmt: skip
     return suite.returncode
 
 

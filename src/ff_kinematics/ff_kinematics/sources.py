@@ -54,7 +54,11 @@ class TargetSource:
 
     def urdf(self) -> str:
         """The URDF text."""
-        return read_description("target_urdf", self.target_urdf) if self.target_urdf else reference_urdf("target")
+        return (
+            read_description("target_urdf", self.target_urdf)
+            if self.target_urdf
+            else reference_urdf("target")
+        )
 
     def load(self) -> TargetSatellite:
         fields = {"grasp_orientation": self.grasp_orientation}

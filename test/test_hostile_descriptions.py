@@ -23,6 +23,7 @@ import time
 import xml.etree.ElementTree as ElementTree
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
@@ -241,6 +242,29 @@ def test_every_robot_of_the_suite_passes():
         made = variant(name)
         assert FreeFloatingRobot.from_urdf_string(made.urdf, made.ee_frame).n == made.joints
     assert check_description(largest()).moving_joints == 64
+
+
+def _massless_frame(root, parent):
+    """A tool-frame link as URDF exporters write it: mass 0 and zero inertia, fixed to ``parent``."""
+    link = ElementTree.SubElement(root, "link", name="tool_frame")
+    inertial = ElementTree.SubElement(link, "inertial")
+    ElementTree.SubElement(inertial, "mass", value="0")
+    ElementTree.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
+    joint = ElementTree.SubElement(root, "joint", name="tool_frame_joint", type="fixed")
+    ElementTree.SubElement(joint, "parent", link=parent)
+    ElementTree.SubElement(joint, "child", link="tool_frame")
+    ElementTree.SubElement(joint, "origin", xyz="0 0 0.1")
+
+
+def test_a_massless_frame_link_is_accepted_and_weighs_nothing_but_a_massless_body_is_refused():
+    plain = FreeFloatingRobot.from_urdf_string(mutated(lambda r: None))
+    framed = FreeFloatingRobot.from_urdf_string(mutated(lambda r: _massless_frame(r, "link7")))
+    assert framed.n == plain.n
+    assert pin.computeTotalMass(framed.model) == pytest.approx(pin.computeTotalMass(plain.model), rel=1e-12)
+    reason = refusal(mutated(lambda r: (_mass(r, "link7", "0"), set_inertia(r, "link7", np.zeros((3, 3))))))
+    assert "link 'link7'" in reason and "no <inertial> with a mass" in reason, reason
+    reason = refusal(mutated(lambda r: _mass(r, "link7", "0")))  # mass 0 but an inertia: no such body
+    assert "link 'link7'" in reason and "massless link (mass 0) must have zero inertia" in reason, reason
 
 
 # ----------------------------------------------------------------------------- generated cases

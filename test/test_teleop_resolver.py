@@ -15,7 +15,6 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from ff_kinematics.fast_linalg import RANK_TOLERANCE
 from ff_kinematics import (
     FreeFloatingRobot,
     TargetSatellite,
@@ -28,6 +27,7 @@ from ff_kinematics import (
     satellite_distance_gradient,
     smallest_singular_value_gradient,
 )
+from ff_kinematics.fast_linalg import RANK_TOLERANCE
 from ff_teleop import (
     SEVERITY,
     Resolver,

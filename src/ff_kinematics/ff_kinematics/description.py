@@ -202,16 +202,18 @@ def _check_origin(parent: _Element, where: str) -> None:
         raise DescriptionError(f"{where} {origin.show(('rpy',))}: each rpy angle must be within ±2π rad")
 
 
-def _check_inertial(inertial: _Element, where: str) -> None:
-    """Mass and inertia of one ``<inertial>``: positive finite mass up to MAX_MASS; the inertia tensor
-    positive definite with principal moments obeying the triangle inequality (check_rigid_body_inertia)."""
+def _check_inertial(inertial: _Element, where: str) -> float:
+    """Mass and inertia of one ``<inertial>``, returning the mass: positive finite mass up to MAX_MASS;
+    the inertia tensor positive definite with principal moments obeying the triangle inequality
+    (check_rigid_body_inertia). A mass of exactly 0 with an all-zero inertia is a massless frame link, as
+    URDF exporters write for tool and sensor frames: accepted, but it gives its body no mass."""
     where = f"{where} <inertial>"
     _check_origin(inertial, where)
     mass_element = inertial.only("mass", where)
     if mass_element is None:
         raise DescriptionError(f"{where}: a <mass value=...> is required")
     (mass,) = _numbers(mass_element, "value", 1, where)
-    if not 0.0 < mass <= MAX_MASS:
+    if not 0.0 <= mass <= MAX_MASS:
         raise DescriptionError(
             f"{where} {mass_element.show(('value',))}: a mass must be positive and at most {MAX_MASS:g} kg"
         )
@@ -226,10 +228,15 @@ def _check_inertial(inertial: _Element, where: str) -> None:
     shown = f"{where} {tensor.show(names)}"
     if np.abs(inertia).max() > MAX_INERTIA:
         raise DescriptionError(f"{shown}: inertia entries must be at most {MAX_INERTIA:g} kg m²")
+    if mass == 0.0:
+        if inertia.any():
+            raise DescriptionError(f"{shown}: a massless link (mass 0) must have zero inertia")
+        return mass
     try:
         check_rigid_body_inertia("the body", mass, inertia)
     except ValueError as error:
         raise DescriptionError(f"{shown}: {error}") from None
+    return mass
 
 
 def _check_geometry(element: _Element, where: str) -> None:
@@ -348,11 +355,12 @@ def check_description(text: str) -> Description:
     if len(roots) != 1:
         raise DescriptionError(f"robot: {len(roots)} root links ({brief(roots, 120)}); a URDF is one tree")
     _check_tree(roots[0], parent_of, links)
+    weighed: set[str] = set()  # links with a positive mass
     for name, link in links.items():
         where = f"link {brief(name, 60)}"
         inertial = link.only("inertial", where)
-        if inertial is not None:
-            _check_inertial(inertial, where)
+        if inertial is not None and _check_inertial(inertial, where) > 0.0:
+            weighed.add(name)
         for element in link.children:
             if element.tag in ("collision", "visual"):
                 _check_geometry(element, where)
@@ -360,12 +368,12 @@ def check_description(text: str) -> Description:
     # nothing: the root) attaches.
     massive: set[str] = set()
     bodies: dict[str, None] = {}  # in the file's order: the same description, the same refusal
-    for name, link in links.items():
+    for name in links:
         current = name
         while current in parent_of and joints[parent_of[current][1]].attributes["type"] not in MOVING_TYPES:
             current = parent_of[current][0]
         bodies[current] = None
-        if any(child.tag == "inertial" for child in link.children):
+        if name in weighed:
             massive.add(current)
     for body in bodies:
         if body not in massive:
@@ -375,8 +383,8 @@ def check_description(text: str) -> Description:
                 else f"moved by joint {brief(parent_of[body][1], 60)}"
             )
             raise DescriptionError(
-                f"link {brief(body, 60)}: {how} has no <inertial>, nor do the links fixed to it; a body that "
-                "moves needs a mass"
+                f"link {brief(body, 60)}: {how} has no <inertial> with a mass, nor do the links fixed to it; a "
+                "body that moves needs a mass"
             )
     return Description(root.attributes.get("name", ""), roots[0], len(links), len(moving), collisions)
 

@@ -11,8 +11,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
 from ff_bag.qos import INFINITE, QosProfile
+from ff_bag.reader import BagReader
 from ff_bag.schema import type_description_hash
-from ff_bag.writer import BagWriter
+from ff_bag.writer import BagWriter, StorageOptions
 from test_bag_support import ros_node, spin_until, tool
 
 BAG_START = 1_700_000_000 * 10**9
@@ -37,7 +38,7 @@ RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 BEST_EFFORT = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-def write_bag(directory) -> dict[str, list[int]]:
+def write_bag(directory, options: StorageOptions | None = None) -> dict[str, list[int]]:
     """/p/a at alternating gaps, /p/b between its messages; returns each topic's log times (ns)."""
     times_a = [BAG_START]
     for i in range(A_COUNT - 1):
@@ -47,7 +48,7 @@ def write_bag(directory) -> dict[str, list[int]]:
         [(t, "/p/a", i) for i, t in enumerate(times_a)]
         + [(t, "/p/b", 100 + i) for i, t in enumerate(times_b)]
     )
-    with BagWriter(directory) as writer:
+    with BagWriter(directory, options) as writer:
         float64_hash = type_description_hash("std_msgs/msg/Float64")
         channels = {
             topic: writer.add_topic(topic, "std_msgs/msg/Float64", [OFFER], float64_hash)
@@ -127,6 +128,25 @@ def test_playback_keeps_recorded_spacing_and_publishes_the_bag_time_on_clock(tmp
     assert bag_end - 3 * tick <= clock[-1] <= bag_end
     bag_seconds, wall_seconds = (clock[-1] - clock[0]) / 1e9, clock_wall[-1] - clock_wall[0]
     assert abs(bag_seconds / wall_seconds - 1.0) < SPAN_TOLERANCE
+
+
+def test_a_split_bag_plays_as_one_in_time_order_with_its_spacing_across_the_files(tmp_path):
+    bag = tmp_path / "split"
+    times = write_bag(bag, StorageOptions(max_bag_duration=0.1))
+    with BagReader(bag) as reader:
+        assert len(reader.files) > 5
+    with ros_node("bag_split_listener") as node:
+        listener = Listener(node, ["/p/a", "/p/b"])
+        _play(bag, listener, expect={"/p/a": A_COUNT, "/p/b": len(times["/p/b"])})
+    assert [value for value, _ in listener.heard["/p/a"]] == [float(i) for i in range(A_COUNT)]
+    assert [value for value, _ in listener.heard["/p/b"]] == [100.0 + i for i in range(len(times["/p/b"]))]
+    heard = sorted((t, value) for topic in ("/p/a", "/p/b") for value, t in listener.heard[topic])
+    recorded = sorted(
+        [(t, float(i)) for i, t in enumerate(times["/p/a"])]
+        + [(t, 100.0 + i) for i, t in enumerate(times["/p/b"])]
+    )
+    assert [value for _, value in heard] == [value for _, value in recorded]  # one stream across the files
+    _assert_timing([t for _, t in listener.heard["/p/a"]], times["/p/a"], rate=1.0)
 
 
 def test_rate_two_halves_the_intervals(tmp_path):

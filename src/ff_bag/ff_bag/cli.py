@@ -32,6 +32,22 @@ def register(subparsers) -> None:
     )
     record.add_argument("--chunk-size", type=int, help="MCAP chunk size in bytes (overrides the preset)")
     record.add_argument(
+        "-b",
+        "--max-bag-size",
+        default="0",
+        metavar="BYTES",
+        help="split the bag into a new file once the current one holds BYTES (at least 1024);"
+        " 0 (default): no splitting",
+    )
+    record.add_argument(
+        "-d",
+        "--max-bag-duration",
+        default="0",
+        metavar="S",
+        help="split the bag into a new file once a message comes more than S seconds after the current"
+        " file's first; 0 (default): no splitting; with both, whichever comes first",
+    )
+    record.add_argument(
         "--flush-period",
         type=float,
         default=DEFAULT_FLUSH_PERIOD,
@@ -78,8 +94,10 @@ def register(subparsers) -> None:
     )
     info.add_argument("bag", type=Path, help="bag directory or .mcap file")
     info.set_defaults(func=_info)
-    recover = verbs.add_parser("recover", help="rebuild a complete bag from a killed recording's .mcap")
-    recover.add_argument("file", type=Path, help="the .mcap file")
+    recover = verbs.add_parser(
+        "recover", help="rebuild a complete bag from a killed recording's .mcap file or (split) bag directory"
+    )
+    recover.add_argument("file", type=Path, metavar="SOURCE", help="the .mcap file or the bag directory")
     recover.add_argument("-o", "--output", type=Path, required=True, help="new bag directory")
     recover.set_defaults(func=_recover)
 
@@ -100,6 +118,8 @@ def _record(args) -> int:
         options = storage_options(
             args.storage_preset_profile,
             flush_period=args.flush_period,
+            max_bag_size=_whole_number("max bag size", args.max_bag_size),
+            max_bag_duration=_seconds("max bag duration", args.max_bag_duration),
             **{key: value for key, value in overrides.items() if value is not None},
         )
         output = args.output or Path(time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
@@ -166,12 +186,28 @@ def _recover(args) -> int:
         report = recover(args.file, args.output)
     except ValueError as error:
         return _fail("bag recover", error)
-    state = "was complete" if report.complete else f"was cut short; read up to the {report.stopped_at}"
-    print(f"ff bag recover: {args.file} {state}")
+    for file in report.files:
+        state = "was complete" if file.complete else f"was cut short; read up to the {file.stopped_at}"
+        print(f"ff bag recover: {file.name} {state} ({file.messages} messages)")
     for skipped in report.skipped:
         print(f"ff bag recover: skipped an unreadable {skipped}")
     print(f"ff bag recover: wrote {report.metadata.message_count} messages to {args.output}")
     return 0
+
+
+def _whole_number(what: str, text: str) -> int:
+    """A command-line count: the ValueError names ``what`` (argparse's own would print the usage too)."""
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"{what} must be a whole number of bytes, got {text!r}") from None
+
+
+def _seconds(what: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{what} must be a number of seconds, got {text!r}") from None
 
 
 def _fail(command: str, error: Exception) -> int:

@@ -1,7 +1,12 @@
 """A bag's ``metadata.yaml`` (rosbag2 metadata version 9), written and read as rosbag2 Jazzy does.
 
->>> topic = TopicInfo("/joint_states", "sensor_msgs/msg/JointState", [], "RIHS01_ab", message_count=3)
->>> meta = BagMetadata.single_file("run_0.mcap", [topic], starting_time=10, duration=5)
+A bag split into two files, 3 messages from t = 10 ns to 15 ns, then 2 from 20 ns to 21 ns:
+
+>>> topic = TopicInfo("/joint_states", "sensor_msgs/msg/JointState", [], "RIHS01_ab", message_count=5)
+>>> files = [FileInfo("run_0.mcap", 10, 5, 3), FileInfo("run_1.mcap", 20, 1, 2)]
+>>> meta = BagMetadata.from_files(files, [topic])
+>>> meta.relative_file_paths, meta.starting_time, meta.duration, meta.message_count
+(['run_0.mcap', 'run_1.mcap'], 10, 11, 5)
 >>> BagMetadata.from_text(meta.to_text()) == meta
 True
 """
@@ -102,23 +107,22 @@ class BagMetadata:
     version: int = METADATA_VERSION
 
     @classmethod
-    def single_file(
-        cls,
-        file_name: str,
-        topics: list[TopicInfo],
-        starting_time: int,
-        duration: int,
-        ros_distro: str = "jazzy",
+    def from_files(
+        cls, files: list[FileInfo], topics: list[TopicInfo], ros_distro: str = "jazzy"
     ) -> "BagMetadata":
-        """Metadata of a one-file bag, the counts summed from ``topics``."""
-        count = sum(topic.message_count for topic in topics)
+        """Metadata of a bag made of ``files`` (in their order), as rosbag2's writer keeps it: the bag starts
+        at its earliest message and lasts to its latest (files without messages do not count), the total
+        is summed from ``topics``."""
+        used = [file for file in files if file.message_count]
+        start = min((file.starting_time for file in used), default=NO_MESSAGES_START)
+        end = max((file.starting_time + file.duration for file in used), default=start)
         return cls(
-            relative_file_paths=[file_name],
-            starting_time=starting_time,
-            duration=duration,
-            message_count=count,
+            relative_file_paths=[file.path for file in files],
+            starting_time=start,
+            duration=end - start,
+            message_count=sum(topic.message_count for topic in topics),
             topics=topics,
-            files=[FileInfo(file_name, starting_time, duration, count)],
+            files=list(files),
             ros_distro=ros_distro,
         )
 
@@ -198,7 +202,7 @@ class BagMetadata:
         if not path.is_file():
             raise ValueError(
                 f"{directory} has no {METADATA_FILE}: not a finished bag "
-                "(a recording that was killed can be rebuilt with `ff bag recover FILE -o DIR`)"
+                f"(a recording that was killed can be rebuilt with `ff bag recover {directory} -o NEW_DIR`)"
             )
         try:
             if path.stat().st_size > MAX_METADATA_BYTES:

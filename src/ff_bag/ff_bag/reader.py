@@ -25,7 +25,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from ff_bag.metadata import NO_MESSAGES_START, BagMetadata, TopicInfo
+from ff_bag.metadata import NO_MESSAGES_START, BagMetadata, FileInfo, TopicInfo
 from ff_bag.qos import profiles_from_yaml
 
 MAX_CHUNK_BYTES = 256 * 2**20
@@ -205,9 +205,8 @@ class BagReader:
             )
 
     def _metadata_from_summary(self) -> BagMetadata:
-        topics = []
-        start, end, count = NO_MESSAGES_START, 0, 0
-        for summary in self._summaries:
+        topics, files = [], []
+        for summary, file in zip(self._summaries, self.files, strict=True):
             statistics = summary.statistics
             for channel_id, channel in summary.channels.items():
                 schema = summary.schemas.get(channel.schema_id)
@@ -221,18 +220,11 @@ class BagReader:
                         message_count=statistics.channel_message_counts.get(channel_id, 0),
                     )
                 )
-            if statistics.message_count:
-                start = min(start, statistics.message_start_time)
-                end = max(end, statistics.message_end_time)
-                count += statistics.message_count
-        duration = end - start if count else 0
-        return BagMetadata.single_file(
-            self.files[0].name,
-            topics,
-            starting_time=start,
-            duration=duration,
-            ros_distro=self._recorded_ros_distro(),
-        )
+            count = statistics.message_count
+            start = statistics.message_start_time if count else NO_MESSAGES_START
+            duration = statistics.message_end_time - start if count else 0
+            files.append(FileInfo(file.name, start, duration, count))
+        return BagMetadata.from_files(files, topics, ros_distro=self._recorded_ros_distro())
 
     def _recorded_ros_distro(self) -> str:
         """``ros_distro`` of the ``rosbag2`` metadata record rosbag2 (and our writer) put in the file."""

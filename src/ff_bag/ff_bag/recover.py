@@ -1,6 +1,8 @@
 """Rebuild a complete bag from an MCAP file whose writer was killed (no summary, no footer, perhaps a
 half-written last chunk) or that was damaged: every readable record is rewritten with its schemas,
-channels (QoS, type hash) and times.
+channels (QoS, type hash) and times. A bag directory (a split recording: ``<bag>_0.mcap``,
+``<bag>_1.mcap``, ..., of which a killed recorder leaves every file complete but the last and no
+``metadata.yaml``) is rebuilt file by file into a bag of as many files.
 
 The file is walked record by record along its framing (opcode, length), each record parsed on its own
 (chunks decompressed and checked against their CRC): a record that cannot be read (a flipped byte in a
@@ -11,6 +13,7 @@ with a known opcode), which is reported too.
 """
 
 import io
+import re
 import shutil
 import struct
 from dataclasses import dataclass
@@ -32,71 +35,139 @@ _CHUNK_UNCOMPRESSED_SIZE = struct.Struct("<Q")  # after the chunk's two times (1
 
 
 @dataclass(frozen=True)
-class RecoveryReport:
-    """What :func:`recover` salvaged; ``complete`` is True when the source already had its footer;
-    ``skipped`` names each unreadable record that was passed over."""
+class FileRecovery:
+    """One source file: ``complete`` when it already had its footer, ``stopped_at`` where its walk ended,
+    ``messages`` how many were salvaged from it."""
 
-    metadata: BagMetadata
+    name: str
     complete: bool
     stopped_at: str
+    messages: int
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """What :func:`recover` salvaged, per source file; ``skipped`` names each unreadable record (or file)
+    that was passed over."""
+
+    metadata: BagMetadata
+    files: tuple[FileRecovery, ...]
     skipped: tuple[str, ...] = ()
+
+    @property
+    def complete(self) -> bool:
+        """True when every source file already had its footer."""
+        return all(file.complete for file in self.files)
+
+    @property
+    def stopped_at(self) -> str:
+        """Where the walk of the last source file ended."""
+        return self.files[-1].stopped_at
 
 
 def recover(source, destination, options: StorageOptions | None = None) -> RecoveryReport:
-    """Write every readable message of the MCAP file ``source`` into the new bag ``destination``."""
+    """Write every readable message of ``source`` into the new bag ``destination``: of the MCAP file
+    ``source``, or of each file of the bag directory ``source`` in their order, one file of the new bag per
+    file read."""
     source = Path(source)
-    if not source.is_file():
-        raise ValueError(f"no MCAP file at {source}")
+    if source.is_dir():
+        files = split_files(source)
+    elif source.is_file():
+        files = [source]
+    else:
+        raise ValueError(f"no MCAP file or bag directory at {source}")
+    writer = BagWriter(destination, options or StorageOptions())
+    topic_ids: dict[str, int] = {}
+    skipped: list[str] = []
+    recovered: list[FileRecovery] = []
+    try:
+        for file in files:
+            try:
+                recovered.append(_recover_file(file, writer, topic_ids, skipped))
+            except _NotMcap as error:
+                if source.is_file():
+                    raise
+                skipped.append(str(error))  # a directory's other files are still worth having
+        if not recovered:
+            raise ValueError(f"{source} holds no readable MCAP file")
+    except ValueError:
+        writer.close()
+        shutil.rmtree(destination)
+        raise
+    metadata = writer.close()
+    return RecoveryReport(metadata, tuple(recovered), tuple(skipped))
+
+
+def split_files(directory: Path) -> list[Path]:
+    """The MCAP files of a bag directory in their order: ``<name>_<n>.mcap`` by ``n``, as rosbag2 names
+    them (the directory may have been renamed since, so ``<name>`` is not checked)."""
+    numbered = sorted(
+        (int(match.group(1)), path.name, path)
+        for path in directory.iterdir()
+        if path.is_file() and (match := _SPLIT_FILE.fullmatch(path.name))
+    )
+    if not numbered:
+        raise ValueError(f"{directory} holds no <bag>_<n>.mcap file")
+    return [path for _, _, path in numbered]
+
+
+_SPLIT_FILE = re.compile(r".*_(\d+)\.mcap")
+
+
+class _NotMcap(ValueError):
+    """A file that does not start as an MCAP file does (magic, then a header record)."""
+
+
+def _recover_file(
+    file: Path, writer: BagWriter, topic_ids: dict[str, int], skipped: list[str]
+) -> FileRecovery:
+    """Walk ``file`` into ``writer``; ``topic_ids`` maps the topics already in the new bag to their channel
+    ids (a channel id is the file's own: each file of a split bag has its channel records)."""
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     new_channel_ids: dict[int, int] = {}
-    complete = False
-    skipped: list[str] = []
-    with open(source, "rb") as file:
-        if file.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise ValueError(f"{source} is not an MCAP file (no MCAP magic at its start)")
-        size = file.seek(0, io.SEEK_END)
-        walk = _records(file, size, skipped)
+    complete, messages = False, 0
+    with open(file, "rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise _NotMcap(f"{file} is not an MCAP file (no MCAP magic at its start)")
+        size = stream.seek(0, io.SEEK_END)
+        walk = _records(stream, size, skipped, file.name)
         if not walk.header():
-            raise ValueError(f"{source} has no readable MCAP header")
-        writer = BagWriter(destination, options or StorageOptions())
-        try:
-            for record in walk:
-                if isinstance(record, Schema):
-                    schemas.setdefault(record.id, record)
-                elif isinstance(record, Channel):
-                    channels.setdefault(record.id, record)
-                elif isinstance(record, Message):
-                    if record.channel_id not in new_channel_ids:
-                        new_channel_ids[record.channel_id] = _add_channel(
-                            writer, channels, schemas, record.channel_id
-                        )
-                    writer.write(
-                        new_channel_ids[record.channel_id],
-                        record.log_time,
-                        record.publish_time,
-                        record.data,
-                        record.sequence,
+            raise _NotMcap(f"{file} has no readable MCAP header")
+        for record in walk:
+            if isinstance(record, Schema):
+                schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                channels.setdefault(record.id, record)
+            elif isinstance(record, Message):
+                if record.channel_id not in new_channel_ids:
+                    new_channel_ids[record.channel_id] = _add_channel(
+                        writer, channels, schemas, record.channel_id, topic_ids
                     )
-                elif isinstance(record, Footer):
-                    complete = True
-            # Topics recorded without messages still belong in the bag.
-            for channel_id in sorted(channels.keys() - new_channel_ids.keys()):
-                new_channel_ids[channel_id] = _add_channel(writer, channels, schemas, channel_id)
-        except ValueError:
-            writer.close()
-            shutil.rmtree(destination)
-            raise
-        metadata = writer.close()
-    return RecoveryReport(metadata, complete, walk.stopped_at, tuple(skipped))
+                if not messages:
+                    writer.split()  # this file's messages in a file of their own (a no-op for the first)
+                writer.write(
+                    new_channel_ids[record.channel_id],
+                    record.log_time,
+                    record.publish_time,
+                    record.data,
+                    record.sequence,
+                )
+                messages += 1
+            elif isinstance(record, Footer):
+                complete = True
+    # Topics recorded without messages still belong in the bag.
+    for channel_id in sorted(channels.keys() - new_channel_ids.keys()):
+        _add_channel(writer, channels, schemas, channel_id, topic_ids)
+    return FileRecovery(file.name, complete, walk.stopped_at, messages)
 
 
 class _records:
     """The records of ``file`` after its magic, in order, along the framing; unreadable ones are appended
     to ``skipped`` (with their offset and reason) and passed over. ``stopped_at`` says where the walk ended."""
 
-    def __init__(self, file, size: int, skipped: list[str]):
-        self.file, self.size, self.skipped = file, size, skipped
+    def __init__(self, file, size: int, skipped: list[str], name: str):
+        self.file, self.size, self.skipped, self.name = file, size, skipped, name
         self.offset = len(MCAP_MAGIC)
         self.stopped_at = "end of file"
         self._pending: list = []
@@ -142,7 +213,9 @@ class _records:
         try:
             self._pending = _parse(opcode, data)
         except CORRUPTION as error:
-            self.skipped.append(f"{Opcode(opcode).name} record at offset {offset}: {error_reason(error)}")
+            self.skipped.append(
+                f"{Opcode(opcode).name} record at offset {offset} of {self.name}: {error_reason(error)}"
+            )
         return True
 
 
@@ -162,17 +235,21 @@ def _parse(opcode: int, data: bytes) -> list:
     return records
 
 
-def _add_channel(writer: BagWriter, channels: dict, schemas: dict, channel_id: int) -> int:
+def _add_channel(writer: BagWriter, channels: dict, schemas: dict, channel_id: int, topic_ids: dict) -> int:
+    """The new bag's channel id for the file's ``channel_id`` (its topic added to the bag the first time)."""
     channel = channels.get(channel_id)
     if channel is None:
         raise ValueError(f"message on channel {channel_id} comes before that channel's record")
+    if channel.topic in topic_ids:
+        return topic_ids[channel.topic]
     schema = schemas.get(channel.schema_id)
     if schema is None:
         raise ValueError(f"channel {channel.topic!r} refers to schema {channel.schema_id}, which is missing")
-    return writer.add_topic(
+    topic_ids[channel.topic] = writer.add_topic(
         channel.topic,
         schema.name,
         profiles_from_yaml(channel.metadata.get("offered_qos_profiles")),
         channel.metadata.get("topic_type_hash", ""),
         definition=(schema.encoding, schema.data.decode()),
     )
+    return topic_ids[channel.topic]

@@ -1,4 +1,5 @@
-"""ROS-free writer of rosbag2 bags with MCAP storage: ``DIR/metadata.yaml`` and ``DIR/DIR_0.mcap``.
+"""ROS-free writer of rosbag2 bags with MCAP storage: ``DIR/metadata.yaml`` and ``DIR/DIR_0.mcap``
+(``DIR_1.mcap``, ... when the bag is split).
 
 The file is what rosbag2_storage_mcap writes: profile ``ros2``; one schema per type
 (``pkg/msg/Type``, ``ros2msg`` text from :mod:`ff_bag.schema`); one channel per topic
@@ -12,6 +13,13 @@ earlier chunk is complete and :func:`ff_bag.recover.recover` salvages it. For th
 reason schema and channel records go to the file when a topic is added, not (as mcap's C++
 writer does) into the chunk of the topic's first message.
 
+Splitting follows rosbag2's ``SequentialWriter``: before a message is written, the current file is
+finished and the next one opened (every topic registered again) when the file has reached
+``max_bag_size`` bytes or the message is more than ``max_bag_duration`` seconds after the file's first
+one; 0 is no splitting. The size counts the open chunk too (rosbag2 counts only what is already in the
+file, so its files overshoot by up to a chunk). Each file is a complete MCAP file on its own;
+``metadata.yaml`` lists them all when the bag is closed.
+
 >>> import tempfile, pathlib
 >>> from ff_bag.reader import BagReader
 >>> bag = pathlib.Path(tempfile.mkdtemp()) / "demo"
@@ -22,6 +30,7 @@ writer does) into the chunk of the topic's first message.
 [('/x', 5)]
 """
 
+import math
 import os
 import struct
 import time
@@ -48,7 +57,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from ff_bag.metadata import NO_MESSAGES_START, BagMetadata, TopicInfo
+from ff_bag.metadata import NO_MESSAGES_START, BagMetadata, FileInfo, TopicInfo
 from ff_bag.qos import QosProfile, profiles_to_yaml
 from ff_bag.schema import message_definition
 
@@ -59,6 +68,8 @@ SERIALIZATION_FORMAT = "cdr"
 # mcap's McapWriterOptions default, which rosbag2_storage_mcap keeps.
 DEFAULT_CHUNK_SIZE = 768 * 1024
 DEFAULT_FLUSH_PERIOD = 0.1
+# rosbag2_storage_mcap's MCAPStorage::get_minimum_split_file_size(): a smaller max_bagfile_size is refused.
+MINIMUM_SPLIT_SIZE = 1024
 
 # mcap's CompressionLevel → the codec's own level (mcap C++ writer's mapping; zstd's fastest
 # is ZSTD_minCLevel(), lz4's are frame acceleration levels given as negative levels).
@@ -76,13 +87,17 @@ _MESSAGE_FIELDS_SIZE = 2 + 4 + 8 + 8
 class StorageOptions:
     """MCAP storage settings; the defaults are rosbag2_storage_mcap's (no compression, 768 KiB chunks),
     plus the flush period (``None``: close chunks only when full, as rosbag2 does) and a CRC per chunk, so
-    that ``ff play``, ``ff bag info`` and ``ff bag recover`` detect a corrupted one (0.3 ms per 768 KiB)."""
+    that ``ff play``, ``ff bag info`` and ``ff bag recover`` detect a corrupted one (0.3 ms per 768 KiB).
+    ``max_bag_size`` (bytes) and ``max_bag_duration`` (seconds) split the bag as rosbag2's
+    ``max_bagfile_size`` / ``max_bagfile_duration`` do; 0 (the default) is one file."""
 
     compression: str = "none"
     compression_level: str = "default"
     chunk_size: int = DEFAULT_CHUNK_SIZE
     chunk_crc: bool = True
     flush_period: float | None = DEFAULT_FLUSH_PERIOD
+    max_bag_size: int = 0
+    max_bag_duration: float = 0.0
 
     def __post_init__(self):
         if self.compression not in COMPRESSIONS:
@@ -96,6 +111,24 @@ class StorageOptions:
             raise ValueError(f"chunk size must be positive, got {self.chunk_size}")
         if self.flush_period is not None and not self.flush_period > 0:
             raise ValueError(f"flush period must be positive seconds or None, got {self.flush_period}")
+        size, duration = self.max_bag_size, self.max_bag_duration
+        if isinstance(size, bool) or not isinstance(size, int) or size < 0:
+            raise ValueError(
+                f"max bag size must be a whole number of bytes >= 0 (0: no splitting), got {size!r}"
+            )
+        if 0 < size < MINIMUM_SPLIT_SIZE:
+            raise ValueError(
+                f"max bag size must be 0 (no splitting) or at least {MINIMUM_SPLIT_SIZE} bytes"
+                f" (rosbag2's minimum for MCAP), got {size}"
+            )
+        if (
+            isinstance(duration, bool)
+            or not isinstance(duration, (int, float))
+            or not 0 <= duration < math.inf
+        ):
+            raise ValueError(
+                f"max bag duration must be finite seconds >= 0 (0: no splitting), got {duration!r}"
+            )
 
 
 # rosbag2_storage_mcap's storage preset profiles (``--storage-preset-profile``). Its fourth,
@@ -123,15 +156,28 @@ class BagWriter:
             raise ValueError(f"output {directory} already exists and is not an empty directory")
         directory.mkdir(parents=True, exist_ok=True)
         self.directory = directory
-        self.path = directory / f"{directory.name}_0.mcap"
         self.options = options = options or StorageOptions()
         self.ros_distro = ros_distro or os.environ.get("ROS_DISTRO") or "jazzy"
         self._compress = _compressor(options.compression, options.compression_level)
-        self._file = open(self.path, "xb")
-        self._position = 0
+        self._max_size = options.max_bag_size or math.inf
+        self._max_duration = round(options.max_bag_duration * 1e9) or math.inf  # ns
         self._schemas: dict[str, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._topics: dict[int, TopicInfo] = {}
+        self._files: list[FileInfo] = []  # the finished files, in order
+        self._closed = False
+        self._open_file()
+
+    @property
+    def paths(self) -> list[Path]:
+        """Every file of the bag so far; the last one is :attr:`path`, the one being written."""
+        return [self.directory / file.path for file in self._files] + ([] if self._closed else [self.path])
+
+    def _open_file(self) -> None:
+        """Start ``<bag>_<n>.mcap`` with every topic known so far (what rosbag2 registers again on a split)."""
+        self.path = self.directory / f"{self.directory.name}_{len(self._files)}.mcap"
+        self._file = open(self.path, "xb")
+        self._position = 0
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._channel_counts: dict[int, int] = {}
@@ -141,9 +187,10 @@ class BagWriter:
         self._chunk_count = 0
         self._reset_chunk()
         self._next_flush = self._flush_deadline()
-        self._closed = False
         self._emit(MCAP_MAGIC)
         self._emit_record(Header(profile=PROFILE, library=LIBRARY))
+        for record in [*self._schemas.values(), *self._channels.values()]:
+            self._emit_record(record)
         self._file.flush()  # from the start, a kill leaves a file recognisable as MCAP
 
     def add_topic(
@@ -191,10 +238,16 @@ class BagWriter:
     def write(
         self, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0
     ) -> None:
-        """Append one serialized message (times in nanoseconds since the epoch)."""
+        """Append one serialized message (times in nanoseconds since the epoch), in the next file when the
+        current one is due to be split."""
         if channel_id not in self._topics:
             raise ValueError(f"unknown channel id {channel_id}")
         self._check_open()
+        if self._message_count and (
+            self._position + len(self._chunk_records) >= self._max_size
+            or log_time - self._start_time > self._max_duration
+        ):
+            self.split()
         offsets = self._chunk_index.setdefault(channel_id, [])
         offsets.append(log_time)
         offsets.append(len(self._chunk_records))
@@ -220,23 +273,21 @@ class BagWriter:
         self._file.flush()
         self._next_flush = self._flush_deadline()
 
-    def close(self) -> BagMetadata:
-        """Finish the file (chunk, metadata, summary, footer) and write ``metadata.yaml``."""
+    def split(self) -> None:
+        """Finish the current file and go on in the next one, as rosbag2's ``split_bagfile``; a file that
+        holds no message yet is kept instead (a bag never gets an empty file in its middle)."""
         self._check_open()
-        if self._chunk_index:
-            self._write_chunk()
-        metadata = self._bag_metadata()
-        metadata_record = Metadata(name="rosbag2", metadata={"serialized_metadata": metadata.serialized()})
-        metadata_offset = self._position
-        metadata_bytes = _record_bytes(metadata_record)
-        self._emit(metadata_bytes)
-        self._metadata_indexes.append(
-            MetadataIndex(offset=metadata_offset, length=len(metadata_bytes), name="rosbag2")
-        )
-        self._emit_record(DataEnd(data_section_crc=0))
-        self._write_summary()
-        self._file.close()
+        if self._message_count:
+            self._finish_file()
+            self._open_file()
+
+    def close(self) -> BagMetadata:
+        """Finish the last file (chunk, metadata, summary, footer) and write ``metadata.yaml`` listing every
+        file."""
+        self._check_open()
+        self._finish_file()
         self._closed = True
+        metadata = self._bag_metadata()
         metadata.save(self.directory)
         return metadata
 
@@ -298,6 +349,25 @@ class BagWriter:
         self._chunk_count += 1
         self._reset_chunk()
 
+    def _finish_file(self) -> None:
+        """Close the open chunk, then write the ``rosbag2`` metadata record (the bag as it stands, this
+        file included), the summary and the footer; the file joins the finished ones."""
+        if self._chunk_index:
+            self._write_chunk()
+        duration = self._end_time - self._start_time if self._message_count else 0
+        self._files.append(FileInfo(self.path.name, self._start_time, duration, self._message_count))
+        metadata = self._bag_metadata()
+        metadata_record = Metadata(name="rosbag2", metadata={"serialized_metadata": metadata.serialized()})
+        metadata_offset = self._position
+        metadata_bytes = _record_bytes(metadata_record)
+        self._emit(metadata_bytes)
+        self._metadata_indexes.append(
+            MetadataIndex(offset=metadata_offset, length=len(metadata_bytes), name="rosbag2")
+        )
+        self._emit_record(DataEnd(data_section_crc=0))
+        self._write_summary()
+        self._file.close()
+
     def _write_summary(self) -> None:
         summary_start = self._position
         groups = [
@@ -348,14 +418,9 @@ class BagWriter:
         )
 
     def _bag_metadata(self) -> BagMetadata:
-        duration = self._end_time - self._start_time if self._message_count else 0
-        return BagMetadata.single_file(
-            self.path.name,
-            [replace(topic) for topic in self._topics.values()],
-            starting_time=self._start_time,
-            duration=duration,
-            ros_distro=self.ros_distro,
-        )
+        """The bag made of the finished files."""
+        topics = [replace(topic) for topic in self._topics.values()]
+        return BagMetadata.from_files(list(self._files), topics, ros_distro=self.ros_distro)
 
     def _emit(self, data: bytes) -> None:
         self._file.write(data)

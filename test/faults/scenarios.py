@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from faults import measure as m
-from faults.suite import CONTROL_NICENESS, Q_START, TwoHostSuite, python_module
+from faults.suite import CONTROL_NICENESS, Q_START, RECORD_SPLIT, TwoHostSuite, python_module
 
 TWIST = (0.01, 0.0, 0.005, 0.0, 0.0, 0.0)  # m/s, rad/s, world axes: a slow jog
 OPERATOR_RATE = 50.0  # Hz, as operator_station
@@ -807,7 +807,7 @@ FLUSH_PERIOD = 0.1  # s, ff record's default --flush-period
 
 
 def kill_recorder(s: TwoHostSuite, host: str) -> list[m.Finding]:
-    """SIGKILL a recorder; `ff bag recover` its file; the robot sequence numbers it lost before the kill
+    """SIGKILL a recorder; `ff bag recover` its bag; the robot sequence numbers it lost before the kill
     must be those of at most one flush period. A new recorder is started in its place."""
     name = f"recorder_{host}"
     bag = s.workdir / f"bag_{host}"
@@ -815,7 +815,7 @@ def kill_recorder(s: TwoHostSuite, host: str) -> list[m.Finding]:
     t_kill = s.kill(name)
     recovered = s.workdir / f"bag_{host}_recovered"
     done = subprocess.run(
-        [sys.executable, "-m", "ff_bringup.cli", "bag", "recover", str(bag / f"{bag.name}_0.mcap"), "-o", str(recovered)],
+        [sys.executable, "-m", "ff_bringup.cli", "bag", "recover", str(bag), "-o", str(recovered)],  # every file
         capture_output=True, text=True, env=s.env, timeout=120,
     )  # fmt: skip
     from ff_bag.reader import BagReader
@@ -828,7 +828,8 @@ def kill_recorder(s: TwoHostSuite, host: str) -> list[m.Finding]:
         own_last = max((rec.publish_time for rec in reader.messages([own])), default=0)
     lost_window = (t_kill - own_last) * m.NS
     spec = python_module(f"{name}_after_kill", host, "ff_bringup.cli", "ff record: ready",
-                         "record", "-o", str(s.workdir / f"bag_{host}_after_kill"), "--all", observer=True)  # fmt: skip
+                         "record", "-o", str(s.workdir / f"bag_{host}_after_kill"), "--all", *RECORD_SPLIT,
+                         observer=True)  # fmt: skip
     s.specs[spec.name] = spec
     s.start(spec.name)
     return [

@@ -276,10 +276,16 @@ def robot_nodes(
     return specs
 
 
+# A new bag file every 64 MiB or 10 minutes, whichever comes first: each file stays quick to copy and
+# open, and the chunk index a recorder keeps in memory for a file's summary (one entry per 0.1 s flush,
+# about 15 kB/s in the soak) stays under 10 MB, so an hour's recording no longer grows without bound.
+RECORD_SPLIT = ("--max-bag-size", str(64 * 2**20), "--max-bag-duration", "600")
+
+
 def recorders(workdir: pathlib.Path) -> list[NodeSpec]:
     return [
         python_module(f"recorder_{host}", host, "ff_bringup.cli", "ff record: ready",
-                      "record", "-o", str(workdir / f"bag_{host}"), "--all", observer=True)
+                      "record", "-o", str(workdir / f"bag_{host}"), "--all", *RECORD_SPLIT, observer=True)
         for host in ("robot", "operator")
     ]  # fmt: skip
 

@@ -191,7 +191,11 @@ def run(
     finally:
         metadata = writer.close()
         rclpy.shutdown(context=context)
-    _report(f"ff record: stopped, {metadata.message_count} messages in {writer.directory}")
+    files = len(metadata.relative_file_paths)
+    _report(
+        f"ff record: stopped, {metadata.message_count} messages in {writer.directory}"
+        + (f" ({files} files)" if files > 1 else "")
+    )
     return metadata.message_count
 
 

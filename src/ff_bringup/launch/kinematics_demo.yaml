@@ -9,7 +9,8 @@ arguments:
 ros_arguments: [-p, 'urdf_path:="$(var urdf_path)"', -p, "ee_frame:=$(var ee_frame)"]  # every node: the one robot
 processes:
   - name: recorder
-    command: [ff, record, -o, $(var bag_dir), --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*)$"]
+    # A new bag file every 64 MiB or 10 min (docs/bags.md): a demo's minute stays one file.
+    command: [ff, record, -o, $(var bag_dir), --max-bag-size, "67108864", --max-bag-duration, "600", --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*)$"]
     ready: "ff record: ready"
     required: false
   - name: ff_sim

@@ -8,7 +8,8 @@ the writer's own throughput.
 2. The recorder SIGKILLed while this process publishes at 1 kHz, then ``ff bag recover``: messages
    lost with the default 100 ms flush period and with flushing left to full 768 KiB chunks
    (rosbag2's behaviour).
-3. :class:`~ff_bag.writer.BagWriter` alone writing 50 000 JointStates per storage setting.
+3. :class:`~ff_bag.writer.BagWriter` alone writing 50 000 JointStates per storage setting, and split
+   into a file per MiB.
 
 Run with the workspace sourced: ``python bench/bench_bag.py`` (``make bench`` runs it with the others).
 """
@@ -43,6 +44,8 @@ WRITER_SETTINGS = {
     "zstd_fast preset": storage_options("zstd_fast", flush_period=None),
     "zstd_small preset": storage_options("zstd_small", flush_period=None),
     "lz4 default level": storage_options("none", compression="lz4", flush_period=None),
+    # Splitting's cost: a file finished (summary, footer, metadata) and one opened every 1 MiB.
+    "none, split every 1 MiB": storage_options("none", flush_period=None, max_bag_size=2**20),
 }
 TOPIC = "/bench/joint_states"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -193,7 +196,8 @@ def writer_throughput(workdir: Path) -> list[dict]:
                 "messages": WRITER_MESSAGES,
                 "msgs_per_s": round(WRITER_MESSAGES / seconds),
                 "mb_per_s": round(raw_bytes / seconds / 1e6, 1),
-                "file_vs_payload": round(writer.path.stat().st_size / raw_bytes, 3),
+                "files": len(writer.paths),
+                "file_vs_payload": round(sum(path.stat().st_size for path in writer.paths) / raw_bytes, 3),
             }
         )
     return rows

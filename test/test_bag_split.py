@@ -292,9 +292,11 @@ def test_recover_of_a_split_bag_whose_last_file_holds_only_its_start(tmp_path):
         ({"max_bag_size": 1.5}, "whole number of bytes >= 0"),
         ({"max_bag_size": True}, "whole number of bytes >= 0"),
         ({"max_bag_size": MINIMUM_SPLIT_SIZE - 1}, f"at least {MINIMUM_SPLIT_SIZE} bytes"),
-        ({"max_bag_duration": -0.5}, "finite seconds >= 0"),
-        ({"max_bag_duration": math.nan}, "finite seconds >= 0"),
-        ({"max_bag_duration": math.inf}, "finite seconds >= 0"),
+        ({"max_bag_duration": -0.5}, "seconds from 0"),
+        ({"max_bag_duration": math.nan}, "seconds from 0"),
+        ({"max_bag_duration": math.inf}, "seconds from 0"),
+        ({"max_bag_duration": 1e308}, "seconds from 0"),
+        ({"max_bag_duration": "10"}, "seconds from 0"),
     ],
 )
 def test_bad_split_settings_are_refused(options, reason):
@@ -309,8 +311,9 @@ def test_bad_split_settings_are_refused(options, reason):
         ("--max-bag-size", "1.5", "must be a whole number of bytes"),
         ("-b", "lots", "must be a whole number of bytes"),
         ("-b", "100", "at least 1024 bytes"),
-        ("--max-bag-duration", "nan", "finite seconds >= 0"),
-        ("-d", "-1", "finite seconds >= 0"),
+        ("--max-bag-duration", "nan", "seconds from 0 (no splitting) to 9.22e+09"),
+        ("-d", "-1", "seconds from 0"),
+        ("-d", "1e308", "seconds from 0"),
         ("-d", "soon", "must be a number of seconds"),
     ],
 )

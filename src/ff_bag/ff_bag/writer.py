@@ -70,6 +70,7 @@ DEFAULT_CHUNK_SIZE = 768 * 1024
 DEFAULT_FLUSH_PERIOD = 0.1
 # rosbag2_storage_mcap's MCAPStorage::get_minimum_split_file_size(): a smaller max_bagfile_size is refused.
 MINIMUM_SPLIT_SIZE = 1024
+MAX_SECONDS = (2**63 - 1) / 1e9  # the longest duration in int64 nanoseconds, rosbag2's time type
 
 # mcap's CompressionLevel → the codec's own level (mcap C++ writer's mapping; zstd's fastest
 # is ZSTD_minCLevel(), lz4's are frame acceleration levels given as negative levels).
@@ -124,10 +125,10 @@ class StorageOptions:
         if (
             isinstance(duration, bool)
             or not isinstance(duration, (int, float))
-            or not 0 <= duration < math.inf
+            or not 0 <= duration <= MAX_SECONDS
         ):
             raise ValueError(
-                f"max bag duration must be finite seconds >= 0 (0: no splitting), got {duration!r}"
+                f"max bag duration must be seconds from 0 (no splitting) to {MAX_SECONDS:.3g}, got {duration!r}"
             )
 
 

@@ -1,4 +1,5 @@
-"""ff_bag: rosbag2-compatible MCAP bags (metadata.yaml + ``<name>_0.mcap``) for the ff suite.
+"""ff_bag: rosbag2-compatible MCAP bags (metadata.yaml + ``<name>_0.mcap``, ``<name>_1.mcap``, ... when
+split) for the ff suite.
 
 Writer, reader, info and recover need only ``mcap``, ``zstandard``, ``lz4`` and ``yaml``
 (:mod:`ff_bag.writer`, :mod:`ff_bag.reader`, :mod:`ff_bag.info`, :mod:`ff_bag.recover`); the recorder,

@@ -9,6 +9,10 @@ message info). The default executor delivers that info; rclpy's ``EventsExecutor
 a callback asks for it, so with ``--executor events`` the publish time is the receive time.
 To keep up with high rates on the default executor, each callback drains every message already
 queued on its subscription instead of returning to the executor once per message.
+
+A bag split (``--max-bag-size`` / ``--max-bag-duration``) happens inside the writer's ``write``, on the
+executor's thread, between two messages (about 1 ms); on SIGINT / SIGTERM ``run`` finishes the last file
+and writes ``metadata.yaml`` listing every file.
 """
 
 import sys

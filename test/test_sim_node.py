@@ -1,5 +1,6 @@
 """ff_sim across processes: joint-rate commands move the arm, momentum stays zero, the target spins, reset works."""
 
+import itertools
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ff_kinematics import FreeFloatingRobot
+from ff_kinematics.nodes.sim_node import SimNodeSettings
 from ff_msgs.srv import ResetSimulation
 from ff_msgs_py.convert import float64_multi_array, pose_to_array, twist_to_array
 from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
@@ -105,12 +107,18 @@ def test_commanded_motion_keeps_momentum_zero_and_com_fixed(sim):
         com0 = com if com0 is None else com0
         np.testing.assert_allclose(com, com0, atol=1e-7)
         count += 1
-    # Joint positions advance by command * dt per step, dt the difference of the stamps.
-    positions = np.array([j.position for j, _, _ in moving])
-    nanoseconds = np.array([j.header.stamp.sec * 10**9 + j.header.stamp.nanosec for j, _, _ in moving])
-    np.testing.assert_allclose(
-        np.diff(positions, axis=0), np.outer(np.diff(nanoseconds) * 1e-9, command), atol=1e-12
-    )
+
+    # Joint positions advance by command * dt per step, dt the difference of the stamps, at most max_step
+    # (a process this loaded machine stalled longer does not jump): consecutive steps both under command.
+    def stamp(joint_state):
+        return joint_state.header.stamp.sec * 10**9 + joint_state.header.stamp.nanosec
+
+    steps = [(a, b) for (a, _, _), (b, _, _) in itertools.pairwise(triples) if all(
+        np.allclose(j.velocity, command) for j in (a, b))]  # fmt: skip
+    assert len(steps) > 50
+    advanced = np.array([np.subtract(b.position, a.position) for a, b in steps])
+    dt = np.minimum([(stamp(b) - stamp(a)) * 1e-9 for a, b in steps], SimNodeSettings().max_step)
+    np.testing.assert_allclose(advanced, np.outer(dt, command), atol=1e-12)
     assert count == len(moving)
 
 
@@ -119,11 +127,11 @@ def test_target_spins_at_its_rate_about_its_axis(sim):
     for values in samples.values():
         values.clear()
     spin_until(node, lambda: len(samples["target_pose"]) >= 101, what="101 target poses")
-    first, last = samples["target_pose"][0], samples["target_pose"][100]
-    angle = quaternion_angle(pose_to_array(first)[3:], pose_to_array(last)[3:])
-    elapsed = (last.header.stamp.sec - first.header.stamp.sec) + (
-        last.header.stamp.nanosec - first.header.stamp.nanosec
-    ) * 1e-9
+    poses = samples["target_pose"][:101]
+    angle = quaternion_angle(pose_to_array(poses[0])[3:], pose_to_array(poses[-1])[3:])
+    # The plant's time: each step the stamps' difference, at most max_step (a stalled process does not jump).
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in poses])
+    elapsed = np.minimum(np.diff(stamps) * 1e-9, SimNodeSettings().max_step).sum()
     assert angle == pytest.approx(TARGET_SPIN * elapsed, rel=1e-6)
     omega = twist_to_array(samples["target_twist"][-1])[3:]
     assert np.linalg.norm(omega) == pytest.approx(TARGET_SPIN, rel=1e-9)

@@ -2,7 +2,7 @@
 against a high-budget global search in the same run.
 
 Rows:
-- pool start: worker processes up (forkserver, imports), paid once per node;
+- pool start: worker processes up (ff_planner.pool), paid once per node;
 - SLSQP, 5 starts: the five Figure-4 sets on the reference problem (the paper's; the node's defaults:
   dt, iterations), wall time on all cores (the paper: about one minute; aim <= 6 s), the CPU time the
   starts took (what the wall time would be on idle cores, times the number of workers, if the starts

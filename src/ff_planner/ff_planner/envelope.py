@@ -179,7 +179,7 @@ class ResultCache:
 
 # ---------------------------------------------------------------------------------------- engines
 class LocalEngine:
-    """Worker processes on this machine: the planner's pool (forkserver, single-threaded BLAS)."""
+    """Worker processes on this machine: the planner's pool (:mod:`ff_planner.pool`, single-threaded BLAS)."""
 
     def __init__(self, workers: int | None = None):
         self._planner = Planner(workers)

@@ -22,14 +22,11 @@ OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=1 in their environment before numpy loads
 from __future__ import annotations
 
 import concurrent.futures
-import contextlib
 import dataclasses
 import itertools
 import math
-import multiprocessing
 import os
 import queue
-import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -39,6 +36,7 @@ from scipy.optimize import least_squares, minimize
 from scipy.stats import qmc
 
 from ff_kinematics.parameters import check_fields, parameter
+from ff_planner import pool
 from ff_planner.cost import Cancelled, TrackingCost, TrackingResult
 from ff_planner.problem import FIGURE_4_SETS, PlanningProblem
 
@@ -483,40 +481,9 @@ def _simplex(x0: np.ndarray, cost: TrackingCost, size: float) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------------- worker pool
-_ENVIRONMENT_LOCK = threading.Lock()
-_SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-_CANCEL_SLOTS = 64
 _POLL_PERIOD = 0.05
-_STARTUP_TIMEOUT = 120.0
 
-_worker_flags = None
 _worker_costs: dict[PlanningProblem, TrackingCost] = {}
-
-
-@contextlib.contextmanager
-def _single_thread_blas_environment():
-    """BLAS pinned to one thread in the environment child processes start with (numpy reads it on load)."""
-    with _ENVIRONMENT_LOCK:
-        saved = {name: os.environ.get(name) for name in _SINGLE_THREAD_BLAS}
-        os.environ.update(_SINGLE_THREAD_BLAS)
-        try:
-            yield
-        finally:
-            for name, value in saved.items():
-                if value is None:
-                    os.environ.pop(name, None)
-                else:
-                    os.environ[name] = value
-
-
-def _init_worker(flags, ready) -> None:
-    """Worker set-up. Ctrl-C in a terminal signals the whole process group: a worker interrupted while
-    holding the pool's task-queue lock would deadlock Pool.terminate, so workers ignore SIGINT and leave
-    it to the owner, which stops them with :meth:`Planner.close`."""
-    global _worker_flags
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _worker_flags = flags
-    ready.release()
 
 
 def _worker_cost(problem: PlanningProblem) -> TrackingCost:
@@ -531,20 +498,20 @@ def _run_start(
     problem: PlanningProblem, start: Start, settings: OptimizerSettings, slot: int
 ) -> StartOutcome | None:
     """A start in a worker; None when its optimisation was cancelled before its own point was tracked."""
-    if _worker_flags[slot]:
+    if pool.flag(slot):
         return None
     try:
-        return optimize_start(_worker_cost(problem), start, settings, lambda: bool(_worker_flags[slot]))
+        return optimize_start(_worker_cost(problem), start, settings, lambda: pool.flag(slot))
     except Cancelled:
         return None
 
 
 def _screen_in_slot(q, problem: PlanningProblem, slot: int) -> float:
     """:func:`screening_arc` in a worker; 0 once the optimisation of ``slot`` is cancelled."""
-    if _worker_flags[slot]:
+    if pool.flag(slot):
         return 0.0
     cost = _worker_cost(problem)
-    cost.should_stop = lambda: bool(_worker_flags[slot])
+    cost.should_stop = lambda: pool.flag(slot)
     try:
         return screening_arc(q, problem)
     except Cancelled:
@@ -556,14 +523,14 @@ def _screen_in_slot(q, problem: PlanningProblem, slot: int) -> float:
 class _CancelWatch:
     """Turns a caller's ``should_cancel`` into the workers' flag of one optimisation, once."""
 
-    def __init__(self, flags, slot: int, should_cancel: Callable[[], bool]):
-        self.flags, self.slot, self.should_cancel = flags, slot, should_cancel
+    def __init__(self, workers: pool.WorkerPool, slot: int, should_cancel: Callable[[], bool]):
+        self.workers, self.slot, self.should_cancel = workers, slot, should_cancel
         self.cancelled = False
 
     def poll(self) -> None:
         if not self.cancelled and self.should_cancel():
             self.cancelled = True
-            self.flags[self.slot] = 1
+            self.workers.set_flag(self.slot, True)
 
 
 def negative_arc(q, problem: PlanningProblem) -> float:
@@ -582,6 +549,9 @@ def worker_thread_count() -> tuple[int, str | None]:
 class Planner:
     """A pool of worker processes running starts; thread-safe, several optimisations may share it.
 
+    Works from any caller — a ROS node, a script with top-level code, ``python -``, ``python -c``, a
+    notebook: its workers (:mod:`ff_planner.pool`) never import the caller's ``__main__``.
+
     Not run as a test: it starts worker processes and optimises for seconds (test_planner_optimize.py
     runs the planner).
 
@@ -591,28 +561,16 @@ class Planner:
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or len(os.sched_getaffinity(0))
-        context = multiprocessing.get_context("forkserver")
-        # The fork server imports only this module (not the caller's __main__, e.g. a ROS node), so
-        # workers fork from a process that loaded numpy with the pinned environment.
-        context.set_forkserver_preload(["ff_planner.optimize"])
-        self._flags = context.Array("b", _CANCEL_SLOTS, lock=False)
-        self._free_slots = list(range(_CANCEL_SLOTS))
+        self._free_slots = list(range(pool.CANCEL_SLOTS))
         self._slots_lock = threading.Lock()
         self._closed = False
-        ready = context.Semaphore(0)
-        with _single_thread_blas_environment():
-            self._pool = context.Pool(self.workers, initializer=_init_worker, initargs=(self._flags, ready))
-        # Ready when every worker is set up (a signal before that would meet default handlers).
-        for _ in range(self.workers):
-            if not ready.acquire(timeout=_STARTUP_TIMEOUT):
-                self.close()
-                raise RuntimeError(f"planner workers not up within {_STARTUP_TIMEOUT} s")
+        # Ready when every worker has loaded the planner (numpy, scipy, Pinocchio).
+        self._pool = pool.WorkerPool(self.workers, preload=("ff_planner.optimize",))
 
     def close(self) -> None:
         """Terminate the workers; a running optimisation returns what it has at once (cancelled)."""
         self._closed = True
-        self._pool.terminate()
-        self._pool.join()
+        self._pool.close()
 
     def __enter__(self) -> Planner:
         return self
@@ -621,28 +579,26 @@ class Planner:
         self.close()
 
     def map(self, function, iterable) -> list:
-        """``function`` over ``iterable`` in the workers (a top-level, picklable function)."""
-        return self._pool.map(function, iterable)
+        """``function`` over ``iterable`` in the workers (a top-level function of an importable module,
+        not of ``__main__``: ValueError at once)."""
+        return self.starmap(function, iterable)  # one iterable: the arguments are its items
 
     def starmap(self, function, *iterables) -> list:
         """As the builtin ``map`` with several iterables, in the workers."""
-        return self._pool.starmap(function, zip(*iterables, strict=False))  # map stops at the shortest
+        chunks = self._pool.starmap(function, zip(*iterables, strict=False))  # map stops at the shortest
+        return [value for chunk in chunks for value in chunk.result()]
 
     def submit(self, function, *args) -> concurrent.futures.Future:
-        """``function(*args)`` in a worker (a top-level, picklable function), as a future."""
-        future: concurrent.futures.Future = concurrent.futures.Future()
-        self._pool.apply_async(
-            function, args, callback=future.set_result, error_callback=future.set_exception
-        )
-        return future
+        """``function(*args)`` in a worker (a top-level function of an importable module), as a future."""
+        return self._pool.submit(function, *args)
 
     @property
     def worker_pids(self) -> list[int]:
-        return [process.pid for process in self._pool._pool]
+        return self._pool.pids
 
     def worker_thread_counts(self) -> list[tuple[int, str | None]]:
         """:func:`worker_thread_count` from as many tasks as there are workers."""
-        return [self._pool.apply_async(worker_thread_count).get(60) for _ in range(self.workers)]
+        return [self.submit(worker_thread_count).result(60) for _ in range(self.workers)]
 
     def optimize(
         self,
@@ -663,7 +619,7 @@ class Planner:
         if not (given or settings.sample_starts):
             raise ValueError(NO_STARTS + "".join(f" ({note})" for note in notes(problem, settings)))
         slot = self._take_slot()
-        cancel = _CancelWatch(self._flags, slot, should_cancel)
+        cancel = _CancelWatch(self._pool, slot, should_cancel)
         try:
             samples, screening = self._screen(problem, settings, slot, cancel)
             starts = given + samples
@@ -671,7 +627,7 @@ class Planner:
                 raise ValueError(NO_STARTS)
             outcomes, errors = self._run_starts(problem, settings, starts, slot, cancel, on_start_done)
         finally:
-            self._flags[slot] = 0
+            self._pool.set_flag(slot, False)
             self._release_slot(slot)
         if errors:
             raise errors[0]
@@ -693,39 +649,40 @@ class Planner:
         candidates = sobol_candidates(
             problem, settings.sample_starts * settings.screening_factor, settings.seed
         )
-        pending = self._pool.starmap_async(_screen_in_slot, [(q, problem, slot) for q in candidates])
-        while not pending.ready():
-            cancel.poll()
-            if self._closed:  # the pool was terminated under this optimisation: nothing more comes
-                cancel.cancelled = True
-                return [], 0
-            pending.wait(_POLL_PERIOD)
-        return chosen_samples(candidates, pending.get(), settings.sample_starts)
+        try:
+            pending = self._pool.starmap(_screen_in_slot, [(q, problem, slot) for q in candidates])
+            while concurrent.futures.wait(pending, _POLL_PERIOD).not_done:
+                cancel.poll()
+            arcs = [arc for chunk in pending for arc in chunk.result()]
+        except pool.PoolClosed:  # the pool was closed under this optimisation: nothing more comes
+            cancel.cancelled = True
+            return [], 0
+        return chosen_samples(candidates, arcs, settings.sample_starts)
 
     def _run_starts(self, problem, settings, starts, slot, cancel, on_start_done):
         done: queue.Queue = queue.Queue()
-        if self._closed:
+        try:
+            for index, start in enumerate(starts):
+                future = self._pool.submit(_run_start, problem, start, settings, slot)
+                future.add_done_callback(lambda future, index=index: done.put((index, future)))
+        except pool.PoolClosed:
             cancel.cancelled = True
             return {}, []
-        for index, start in enumerate(starts):
-            self._pool.apply_async(
-                _run_start,
-                (problem, start, settings, slot),
-                callback=lambda outcome, index=index: done.put((index, outcome)),
-                error_callback=lambda error, index=index: done.put((index, error)),
-            )
         outcomes: dict[int, StartOutcome | None] = {}
         errors = []
         while len(outcomes) < len(starts) and not self._closed:
             cancel.poll()
             try:
-                index, outcome = done.get(timeout=_POLL_PERIOD)
+                index, future = done.get(timeout=_POLL_PERIOD)
             except queue.Empty:
                 continue
-            if isinstance(outcome, BaseException):
-                errors.append(outcome)
-                self._flags[slot] = 1  # stop this optimisation's other starts, then report
-                outcome = None
+            error = future.exception()
+            outcome = None if error else future.result()
+            if isinstance(error, pool.PoolClosed):
+                break
+            if error:
+                errors.append(error)
+                self._pool.set_flag(slot, True)  # stop this optimisation's other starts, then report
             outcomes[index] = outcome
             if outcome is not None and on_start_done is not None:
                 on_start_done(outcome, sum(o is not None for o in outcomes.values()), len(starts))
@@ -736,7 +693,7 @@ class Planner:
     def _take_slot(self) -> int:
         with self._slots_lock:
             if not self._free_slots:
-                raise RuntimeError(f"more than {_CANCEL_SLOTS} optimisations at once")
+                raise RuntimeError(f"more than {pool.CANCEL_SLOTS} optimisations at once")
             return self._free_slots.pop()
 
     def _release_slot(self, slot: int) -> None:

@@ -3,7 +3,7 @@ the same size (real scheduler and worker processes), their overhead ratio, tasks
 and the wall time of a 1,000-point sweep on N machines projected from it; the tracking step against one
 J* + manipulability call in the same run (aim <= 6x).
 
-The sweep: the reference problem (dt 0.5 s), 2 deg/s to 10 deg/s in 5 rates, uniform spin and one
+The sweep: the reference problem with the suite's defaults (ff_teleop's resolver and gain; dt 0.5 s), 2 deg/s to 10 deg/s in 5 rates, uniform spin and one
 torque-free tumble (10 points), one start per point (the test's long-tracking guess, 5 SLSQP
 iterations), no cache. Both engines get the same tasks; the tables must agree (asserted).
 

@@ -17,7 +17,8 @@ Rows:
 - the best start re-tracked at dt = 0.01 s (the node suite's 100 Hz): the arc ff_sim + ff_teleop
   would achieve, next to the prediction.
 
-The machine is shared: the load average is printed with each run.
+Every run solves the paper's pure scheme (``PlanningProblem.paper_scheme``, ff_planner.problem.PAPER_SCHEME)
+with the node's dt and integrator. The machine is shared: the load average is printed with each run.
 Run with the workspace sourced: ``python bench/bench_planner.py``.
 """
 
@@ -33,6 +34,8 @@ from ff_planner.optimize import OptimizerSettings, Planner, negative_arc
 from ff_planner.problem import FIGURE_4_ARCS_DEG, PlanningProblem
 
 NODE_DEFAULTS = {"dt": 0.5, "integration_method": "midpoint"}  # config/planner.yaml
+# Against the paper's Figure 4: its pure scheme (pseudo-inverse (2), K = 1, none of ff_teleop's guards),
+# not the suite's defaults (ff_teleop's damped resolver, K = 2, joint margin and barriers).
 DE_POPULATION = 8  # x 7 parameters = 56 per generation
 DE_GENERATIONS = 14
 
@@ -51,7 +54,7 @@ def _row(name: str, answer, load: float) -> dict:
 
 
 def run() -> list[dict]:
-    problem = PlanningProblem(**NODE_DEFAULTS)
+    problem = PlanningProblem.paper_scheme(**NODE_DEFAULTS)
     settings = OptimizerSettings(sample_starts=0)
     rows = []
     began = time.perf_counter()
@@ -156,7 +159,7 @@ def findings(samples: int = 512, dt_starts: int = 16) -> dict[str, list[dict]]:
 
     from ff_planner.optimize import build_starts, optimize_start, sobol_candidates
 
-    problem = PlanningProblem(**NODE_DEFAULTS)
+    problem = PlanningProblem.paper_scheme(**NODE_DEFAULTS)
     cost = TrackingCost(problem)
     tables: dict[str, list[dict]] = {}
     outcomes = [

@@ -3,6 +3,9 @@
 Stop times are checked against an independent computation: a run with the constraint out of the way
 records the constrained quantity, and the constrained run must stop exactly where that record crosses
 the threshold; the state at the reported stop time, recomputed with ff_kinematics alone, sits on it.
+The cases solve the paper's pure scheme (``PlanningProblem.paper_scheme``: pseudo-inverse (2), none of
+ff_teleop's guards), so that each constraint of Figure 3 can be reached and eq. (3) recomputed without the
+resolver; test_planner_crosscheck.py checks the suite's defaults against ff_teleop's Controller.
 """
 
 import math
@@ -65,7 +68,7 @@ def target_pose_at(problem: PlanningProblem, t: float) -> np.ndarray:
 
 
 def test_joint_limit_stop_time_and_reason():
-    problem = PlanningProblem(dt=0.1, max_arc_deg=60.0)
+    problem = PlanningProblem.paper_scheme(dt=0.1, max_arc_deg=60.0)
     free = TrackingCost(problem).trajectory(LONG_ARC)
     joint = int(np.argmax(np.abs(free.q[-1] - free.q[0])))
     rising = free.q[-1, joint] > free.q[0, joint]
@@ -83,7 +86,7 @@ def test_joint_limit_stop_time_and_reason():
 
 
 def test_distance_stop_time_and_reason():
-    problem = PlanningProblem(dt=0.1, max_arc_deg=60.0)
+    problem = PlanningProblem.paper_scheme(dt=0.1, max_arc_deg=60.0)
     free = TrackingCost(problem).trajectory(LONG_ARC)
     minimum = threshold_past_new_extreme(free.distance, lowest=True)
     result = TrackingCost(problem.replace(min_distance=minimum)).evaluate(LONG_ARC)
@@ -99,7 +102,7 @@ def test_distance_stop_time_and_reason():
 
 
 def test_manipulability_stop_time_and_reason():
-    problem = PlanningProblem(dt=0.1, max_arc_deg=60.0)
+    problem = PlanningProblem.paper_scheme(dt=0.1, max_arc_deg=60.0)
     free = TrackingCost(problem).trajectory(FALLING_MANIPULABILITY)
     minimum = threshold_past_new_extreme(free.manipulability, lowest=True)
     result = TrackingCost(problem.replace(min_manipulability=minimum)).evaluate(FALLING_MANIPULABILITY)
@@ -113,7 +116,7 @@ def test_manipulability_stop_time_and_reason():
 def test_joint_rate_stop_time_and_reason():
     # Without null-space objectives the motion does not depend on the rate limit (no cap on their
     # share), so a lower limit only moves the stop.
-    problem = PlanningProblem(dt=0.1, max_arc_deg=60.0, manipulability_gain=0.0, joint_limit_gain=0.0,
+    problem = PlanningProblem.paper_scheme(dt=0.1, max_arc_deg=60.0, manipulability_gain=0.0, joint_limit_gain=0.0,
                               distance_gain=0.0)  # fmt: skip
     free = TrackingCost(problem).trajectory(RISING_RATE)
     ratio = threshold_past_new_extreme(free.rate_ratio, lowest=False)
@@ -130,14 +133,14 @@ def test_joint_rate_stop_time_and_reason():
     target_twist = np.concatenate((np.zeros(3), problem.target_angular_velocity()))
     desired, desired_twist = docking_frame(target, target_twist, problem.docking_point_in_target(),
                                            np.array(problem.relative_orientation))  # fmt: skip
-    ee_twist = desired_twist + problem.tracking_gain * pose_error(desired, robot.ee_pose(q, base))
+    ee_twist = desired_twist + problem.step_gain * pose_error(desired, robot.ee_pose(q, base))
     rates = pseudo_inverse(robot.generalized_jacobian(q, base)) @ ee_twist
     assert np.abs(rates).max() == pytest.approx(limit, rel=2e-3)
 
 
 def test_infeasible_start_stops_at_zero_with_the_violated_constraint():
     """The paper's Figure-4 set 1 puts our chaser's base inside the target: arc 0, distance."""
-    problem = PlanningProblem()
+    problem = PlanningProblem.paper_scheme()
     q0 = np.array(FIGURE_4_SETS[0])
     result = TrackingCost(problem).evaluate(q0)
     assert (result.arc_deg, result.stop_time, result.stop_reason) == (0.0, 0.0, StopReason.DISTANCE)
@@ -147,14 +150,14 @@ def test_infeasible_start_stops_at_zero_with_the_violated_constraint():
 
 
 def test_arc_cap():
-    result = TrackingCost(PlanningProblem(max_arc_deg=12.0)).evaluate(LONG_ARC)
+    result = TrackingCost(PlanningProblem.paper_scheme(max_arc_deg=12.0)).evaluate(LONG_ARC)
     assert result.stop_reason is StopReason.ARC_CAP
     assert result.arc_deg == pytest.approx(12.0, abs=1e-9)
 
 
 def test_arc_has_a_slope_in_q0():
     """Interpolated crossings make the arc continuous: differences scale with the step (no staircase)."""
-    cost = TrackingCost(PlanningProblem())
+    cost = TrackingCost(PlanningProblem.paper_scheme())
     arc = cost.evaluate(LONG_ARC).arc_deg
     steps = (1e-4, 2e-4, 4e-4)
     changes = [cost.evaluate(LONG_ARC + h * np.eye(7)[0]).arc_deg - arc for h in steps]
@@ -164,7 +167,7 @@ def test_arc_has_a_slope_in_q0():
 
 
 def test_base_pose_puts_the_end_effector_on_the_docking_point():
-    problem = PlanningProblem()
+    problem = PlanningProblem.paper_scheme()
     robot = problem.chaser
     for q0 in (LONG_ARC, np.array(FIGURE_4_SETS[3])):
         ee = pose_to_se3(robot.ee_pose(q0, problem.base_pose(q0)))
@@ -175,7 +178,7 @@ def test_base_pose_puts_the_end_effector_on_the_docking_point():
 
 
 def test_docking_point_circles_the_spin_axis():
-    problem = PlanningProblem(radius=0.3, max_arc_deg=90.0, dt=0.5)
+    problem = PlanningProblem.paper_scheme(radius=0.3, max_arc_deg=90.0, dt=0.5)
     assert np.allclose(problem.docking_point_in_target(), [0.3, 0.0, 0.65])
     cost = TrackingCost(problem)
     motion = cost.motion
@@ -192,7 +195,7 @@ def test_docking_point_circles_the_spin_axis():
 
 def test_world_frame_is_a_free_choice():
     """No gravity, zero momentum: moving and turning the world leaves the arc and the stop as they are."""
-    problem = PlanningProblem(max_arc_deg=90.0)
+    problem = PlanningProblem.paper_scheme(max_arc_deg=90.0)
     turn = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.5, 1.1), np.array([-2.0, 1.5, 0.7]))
     moved = problem.replace(
         docking_position=tuple(turn.act(np.array(problem.docking_position))),
@@ -216,11 +219,10 @@ def test_world_frame_is_a_free_choice():
         ({"joint_upper": (4.0,) * 7}, "within the robot"),
         ({"spin_axis": (1.0, 0.0, 1.0)}, "principal axis"),
         ({"max_joint_rate": math.radians(10.0)}, "velocity limit"),
-        ({"dt": 0.5, "tracking_gain": 2.5}, "stable"),
         ({"integration_method": "leapfrog"}, "integration_method"),
         ({"min_distance": -1.0}, "min_distance"),
     ],
 )
 def test_malformed_problem_is_refused_with_the_reason(changes, message):
     with pytest.raises(ValueError, match=message):
-        PlanningProblem(**changes)
+        PlanningProblem.paper_scheme(**changes)

@@ -31,6 +31,9 @@ STARTS = {
     StopReason.JOINT_RATE: (1.6717, -1.7119, -1.0112, 1.0933, 2.7623, -0.4261, 1.8256),
     StopReason.JOINT_LIMIT: (-2.2218, -1.3277, 0.164, -0.9777, 0.0619, 2.0026, -2.6962),
 }
+# The suite's defaults, but for a joint-limit stop ff_teleop's joint margin off: by default it holds a
+# joint 5 deg short of its limit (this start then stops at the rate limit instead).
+CHANGES = {StopReason.JOINT_LIMIT: {"joint_margin": 0.0}}
 
 
 def node_suite_arc(problem: PlanningProblem, q0) -> tuple[float, StopReason]:
@@ -73,7 +76,7 @@ def node_suite_arc(problem: PlanningProblem, q0) -> tuple[float, StopReason]:
 
 @pytest.mark.parametrize("reason", list(STARTS), ids=lambda r: r.value)
 def test_predicted_arc_is_the_arc_the_node_suite_tracks(reason):
-    problem = PlanningProblem(dt=0.5, integration_method="midpoint")  # the node's defaults
+    problem = PlanningProblem(dt=0.5, integration_method="midpoint", **CHANGES.get(reason, {}))  # the node's
     q0 = STARTS[reason]
     predicted = TrackingCost(problem).evaluate(q0)
     tracked, why = node_suite_arc(problem, q0)

@@ -21,7 +21,8 @@ from ff_planner.cost import StopReason, TrackingCost
 from ff_planner.optimize import OptimizerSettings, Start, best_candidates, optimize_start, sobol_candidates
 from ff_planner.problem import FIGURE_4_SETS, PlanningProblem
 
-PROBLEM = PlanningProblem(dt=0.5, integration_method="midpoint")  # the node's defaults, the paper's problem
+# The paper's problem and its pure scheme (PAPER_SCHEME: pseudo-inverse (2), no guards), the node's dt.
+PROBLEM = PlanningProblem.paper_scheme(dt=0.5, integration_method="midpoint")
 SETTINGS = OptimizerSettings()
 
 

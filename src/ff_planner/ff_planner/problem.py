@@ -26,9 +26,9 @@ import pinocchio as pin
 from ff_kinematics import REFERENCE_ROBOTS, FreeFloatingRobot, TargetSatellite, TumblingTarget
 from ff_kinematics.conventions import MAX_POSITION, QUATERNION_TOLERANCE, pose_to_se3, se3_to_pose
 from ff_kinematics.lie import TABLEAUS
-from ff_kinematics.parameters import check_fields, parameter, parameter_fields
+from ff_kinematics.parameters import check_fields, default_of, parameter, parameter_fields
 from ff_kinematics.target import MAX_ANGULAR_RATE
-from ff_teleop import INVERSES, ResolverConfig
+from ff_teleop import INVERSES, ControllerConfig, ResolverConfig
 
 FIGURE_4_SETS = (
     (1.119, -1.421, -0.873, 2.307, 0.511, 2.714, -0.466),
@@ -42,6 +42,22 @@ they are only five diverse initial guesses."""
 
 FIGURE_4_ARCS_DEG = (246.0, 233.0, 90.0, 138.0, 104.0)
 """The arcs the paper reports for them (deg), for comparison tables only."""
+
+(TRACKING_GAIN,) = set(default_of(ControllerConfig, "tracking_gain"))  # ff_teleop's K, equal on its six rows
+"""ff_teleop's default K of eq. (13) (1/s), the problem's default: one value, as the problem has one."""
+
+PAPER_SCHEME = {
+    "inverse": "pseudo_inverse",
+    "tracking_gain": 1.0,
+    "joint_margin": 0.0,
+    "singularity_barrier": 0.0,
+    "min_target_distance": 0.0,
+}
+"""The paper's pure scheme, for studies that reproduce its Figure 4 and tables
+(:meth:`PlanningProblem.paper_scheme`): the pure pseudo-inverse (2), K = 1 on every row, and none of
+ff_teleop's guards (joint margin, singularity and distance barriers) acting before Figure 3's
+constraints end the tracking. The defaults are the node suite's instead (ff_teleop's dataclasses), so
+that by default the planner predicts what the suite does."""
 
 MAX_TRACKING_STEPS = 50_000
 """The most steps one tracking simulation may take (``duration / dt``): 1 to 2.5 ms each on this 2-core
@@ -165,8 +181,8 @@ class PlanningProblem:
 
     # ---------------------------------------------------------------- constraints (Figure 3)
     max_joint_rate: float = parameter(
-        math.radians(5.0),
-        "joint rate limit, at most the robot's own velocity limits; the paper's 5 deg/s",
+        default_of(ResolverConfig, "max_joint_rate"),
+        "joint rate limit, at most the robot's own velocity limits; default ff_teleop's (the paper's 5 deg/s)",
         unit="rad/s",
         minimum=0.0,
         exclusive_minimum=True,
@@ -213,29 +229,57 @@ class PlanningProblem:
         exclusive_minimum=True,
     )
     tracking_gain: float = parameter(
-        1.0, "K of eq. (13), the same on all six rows", unit="1/s", minimum=0.0, exclusive_minimum=True
+        TRACKING_GAIN,
+        "K of eq. (13), the same on all six rows; default ff_teleop's",
+        unit="1/s",
+        minimum=0.0,
+        exclusive_minimum=True,
     )
     integration_method: str = parameter(
         "midpoint",
         "momentum-conserving integrator of the chaser (rk4 as ff_sim; midpoint gives the same arcs to 0.01 deg)",
         choices=tuple(sorted(TABLEAUS)),
     )
+    # ---------------------------------------------------------------- ff_teleop's resolver (its defaults)
     inverse: str = parameter(
-        "pseudo_inverse",
-        "resolver inverse: the paper's (2), or damped (ff_teleop's default)",
+        default_of(ResolverConfig, "inverse"),
+        "resolver inverse: damped (ff_teleop's default) or the paper's pure (2)",
         choices=INVERSES,
     )
     manipulability_gain: float = parameter(
-        0.5, "k of the manipulability objective (5) in phi of (4)", minimum=0.0
+        default_of(ResolverConfig, "manipulability_gain"),
+        "k of the manipulability objective (5) in phi of (4)",
+        minimum=0.0,
     )
-    joint_limit_gain: float = parameter(5.0, "k of the joint-limit objective (6)", minimum=0.0)
-    distance_gain: float = parameter(2.0, "k of the chaser-target distance objective", minimum=0.0)
+    joint_limit_gain: float = parameter(
+        default_of(ResolverConfig, "joint_limit_gain"), "k of the joint-limit objective (6)", minimum=0.0
+    )
+    distance_gain: float = parameter(
+        default_of(ResolverConfig, "distance_gain"), "k of the chaser-target distance objective", minimum=0.0
+    )
     null_space_share: float = parameter(
-        0.5,
+        default_of(ResolverConfig, "null_space_share"),
         "largest fraction of each joint's rate limit the null-space term may use",
         minimum=0.0,
         maximum=math.inf,
         exclusive_minimum=True,
+    )
+    joint_margin: float = parameter(
+        default_of(ResolverConfig, "joint_margin"),
+        "ff_teleop's band inside each position limit where a joint may only move out (0: off)",
+        unit="rad",
+        minimum=0.0,
+    )
+    singularity_barrier: float = parameter(
+        default_of(ResolverConfig, "singularity_barrier"),
+        "ff_teleop's manipulability below which it may not decrease further (0: off)",
+        minimum=0.0,
+    )
+    min_target_distance: float = parameter(
+        default_of(ResolverConfig, "min_target_distance"),
+        "ff_teleop's chaser-target distance below which it may not decrease further (0: off)",
+        unit="m",
+        minimum=0.0,
     )
 
     def __post_init__(self):
@@ -297,11 +341,6 @@ class PlanningProblem:
             )
         setattr_(self, "joint_lower", tuple(lower.tolist()))
         setattr_(self, "joint_upper", tuple(upper.tolist()))
-        if self.tracking_gain * self.dt >= 1.0:
-            raise ValueError(
-                f"tracking_gain * dt = {self.tracking_gain * self.dt:g} must be below 1 for a stable "
-                "discrete loop (13)"
-            )
         # Before anything integrates the target's motion (a tumble's duration is its integral).
         if not self._longest_duration() / self.dt <= MAX_TRACKING_STEPS:  # also inf: a subnormal spin_rate
             raise ValueError(
@@ -312,6 +351,18 @@ class PlanningProblem:
         # Last, with everything else valid: a uniform spin needs a principal axis (the library checks).
         if self.initial_angular_velocity is None:
             TumblingTarget.uniform_spin(self.satellite, self.target_pose(), self.spin_rate, self.spin_axis)
+
+    @classmethod
+    def paper_scheme(cls, **fields) -> PlanningProblem:
+        """The problem with the paper's pure scheme (:data:`PAPER_SCHEME`) and ``fields``: what the studies
+        reproducing the paper's Figure 4 and tables solve.
+
+        >>> PlanningProblem.paper_scheme().resolver_config().inverse
+        'pseudo_inverse'
+        >>> PlanningProblem().resolver_config() == ResolverConfig()  # by default, ff_teleop's resolver
+        True
+        """
+        return cls(**{**PAPER_SCHEME, **fields})
 
     def replace(self, **changes) -> PlanningProblem:
         """A copy with some fields changed (validated again)."""
@@ -353,6 +404,20 @@ class PlanningProblem:
         if self.spin_rate == 0.0:
             return self.rest_duration
         return math.radians(self.max_arc_deg) / self.spin_rate
+
+    @property
+    def step_gain(self) -> float:
+        """The gain (1/s) of (13) for the simulation's step dt: (1 - exp(-K dt)) / dt.
+
+        ff_teleop's 100 Hz loop decays the tracking error as exp(-K t); one step of dt with this gain
+        decays it by the same factor, exp(-K dt), and K dt below 1 at any K and dt (with K itself, the
+        coarse step would overshoot from K dt = 1 on). It tends to K as dt -> 0.
+
+        >>> problem = PlanningProblem(dt=0.5, tracking_gain=2.0)
+        >>> round(problem.step_gain, 4), round(1.0 - problem.step_gain * problem.dt, 4), round(math.exp(-1.0), 4)
+        (1.2642, 0.3679, 0.3679)
+        """
+        return -math.expm1(-self.tracking_gain * self.dt) / self.dt
 
     @property
     def initial_body_rate(self) -> np.ndarray:
@@ -425,12 +490,8 @@ class PlanningProblem:
         return se3_to_pose(pose_to_se3(self.initial_ee_pose()) * ee_in_base.inverse())
 
     def resolver_config(self) -> ResolverConfig:
-        """The resolver settings of the tracking simulation, also what ff_teleop must run to match it.
-
-        The constraints of Figure 3 end the tracking, so the resolver's own guards that would act
-        before them are off: no singularity or distance barrier, no joint margin; its rate limit is the
-        constraint's, so "scaled" and "exceeded" coincide.
-        """
+        """The resolver settings of the tracking simulation, also what ff_teleop must run to match it
+        (by default ff_teleop's own: the problem's defaults are its dataclass's)."""
         return ResolverConfig(
             inverse=self.inverse,
             manipulability_gain=self.manipulability_gain,
@@ -438,9 +499,9 @@ class PlanningProblem:
             distance_gain=self.distance_gain,
             null_space_share=self.null_space_share,
             max_joint_rate=self.max_joint_rate,
-            joint_margin=0.0,
-            singularity_barrier=0.0,
-            min_target_distance=0.0,
+            joint_margin=self.joint_margin,
+            singularity_barrier=self.singularity_barrier,
+            min_target_distance=self.min_target_distance,
         )
 
     def check_configuration(self, name: str, q) -> np.ndarray:

@@ -1,6 +1,8 @@
 <?xml version="1.0"?>
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
+  <!-- The directory src/ff_msgs_py holds the ROS package ff_msgs (the interfaces, generated as Python
+       package ff_msgs) and the Python package ff_msgs_py (their numpy conversions); the layout names it. -->
   <name>ff_msgs</name>
   <version>0.1.0</version>
   <description>Interfaces of the ff free-floating tele-operation suite (msg, srv, action) and their numpy conversions (Python package ff_msgs_py).</description>

@@ -287,16 +287,13 @@ def closest_points_at(
 
 
 def _distance_scratch(data: RobotData, transforms: int, results: int):
-    """Reusable coal transforms and results of ``data``, at least as many as asked for (creating a
-    Transform3s costs more than a box-cylinder distance; setting one, a fifth of that)."""
-    scratch = data.scratch.get("distance")
-    if scratch is None or len(scratch[0]) < transforms or len(scratch[1]) < results:
-        scratch = (
-            [coal.Transform3s() for _ in range(transforms)],
-            [coal.DistanceResult() for _ in range(results)],
-        )
-        data.scratch["distance"] = scratch
-    return scratch
+    """The reusable coal transforms and results of ``data`` (:attr:`RobotData.distance_transforms`,
+    :attr:`~RobotData.distance_results`), at least as many as asked for."""
+    if len(data.distance_transforms) < transforms:
+        data.distance_transforms = [coal.Transform3s() for _ in range(transforms)]
+    if len(data.distance_results) < results:
+        data.distance_results = [coal.DistanceResult() for _ in range(results)]
+    return data.distance_transforms, data.distance_results
 
 
 def satellite_distance(

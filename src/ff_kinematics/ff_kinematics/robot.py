@@ -60,10 +60,11 @@ class RobotData:
         "base_factor",
         "base_reaction",
         "configuration",
+        "distance_results",
+        "distance_transforms",
         "geometry",
         "model",
         "pinocchio",
-        "scratch",
         "velocity",
     )
 
@@ -79,8 +80,11 @@ class RobotData:
         """A_b^-1 A_q (6, n) at :attr:`configuration` once a call computed it (None: not yet, or stale)."""
         self.base_factor: tuple[np.ndarray, np.ndarray] | None = None
         """LU factor of A_b that came with :attr:`base_reaction`, for further momentum solves."""
-        self.scratch: dict = {}
-        """Reusable objects of other modules' hot paths (e.g. the distance's coal transforms)."""
+        self.distance_transforms: list = []
+        """Reusable ``coal.Transform3s`` of the chaser-target distance (ff_kinematics.objectives): creating
+        one costs more than a box-cylinder distance, setting one a fifth of that."""
+        self.distance_results: list = []
+        """Reusable ``coal.DistanceResult`` of the same, one per body pair and one for the refinement."""
 
 
 class _ThreadData(threading.local):

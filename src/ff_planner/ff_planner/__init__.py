@@ -2,7 +2,9 @@
 
 - :mod:`ff_planner.problem`: the problem of section 5.2 (:class:`PlanningProblem`, the paper's defaults).
 - :mod:`ff_planner.cost`: Figure 3's cost, the arc tracked from q0 (:class:`TrackingCost`).
-- :mod:`ff_planner.optimize`: multi-start SQP over a worker pool (:class:`Planner`, :func:`optimize`).
+- :mod:`ff_planner.optimize`: multi-start SQP over a worker pool (:class:`Planner`, :func:`optimize`), the
+  names of :mod:`ff_planner.settings`, :mod:`ff_planner.starts`, :mod:`ff_planner.search`,
+  :mod:`ff_planner.planner` and :mod:`ff_planner.worker` in one place (its workers: :mod:`ff_planner.pool`).
 
 >>> from ff_planner import PlanningProblem, TrackingCost
 >>> TrackingCost(PlanningProblem(max_arc_deg=5.0)).evaluate([0.74, -1.47, -1.09, 1.68, 1.13, 2.61, -0.17]).arc_deg

@@ -208,9 +208,7 @@ class TrackingCost:
         self.resolver = Resolver(robot, problem.resolver_config(), problem.satellite)
         # ff_teleop's tracking step, the operator idle, its reference held on the problem's grasp pose:
         # the tool on the docking point (where the chaser starts by construction).
-        self.controller = Controller(
-            self.resolver, ControllerConfig(tracking_gain=(problem.step_gain,) * 6)
-        )
+        self.controller = Controller(self.resolver, ControllerConfig(tracking_gain=(problem.step_gain,) * 6))
         self._grasp = problem.grasp_pose_in_target()
         self.motion = TargetMotion.of(problem)
         self.lower, self.upper = problem.lower, problem.upper

@@ -4,7 +4,7 @@ A sweep is a grid of points, each a :class:`PlanningProblem` that differs from a
 the target's motion: a curve (a uniform spin about a principal axis, or a torque-free tumble from an
 initial angular velocity along a direction of the target frame) times a spin rate (deg/s; 0: the target
 at rest). Every point is solved as the planner solves one request — the same starts, the same
-:func:`ff_planner.optimize.optimize_start` — with one task per start, so the work spreads over local
+:func:`ff_planner.search.optimize_start` — with one task per start, so the work spreads over local
 worker processes (:class:`LocalEngine`, the default) or a Dask distributed cluster
 (:class:`DaskEngine`), results gathered as they finish. A point with space-filling starts has one more
 task first: its screening.
@@ -36,17 +36,12 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ff_planner.cost import attitude_change
-from ff_planner.optimize import (
-    NO_STARTS,
-    OptimizerSettings,
-    Planner,
-    Start,
-    _worker_cost,
-    given_starts,
-    optimize_start,
-    sample_starts,
-)
+from ff_planner.planner import Planner
 from ff_planner.problem import PlanningProblem
+from ff_planner.search import optimize_start
+from ff_planner.settings import NO_STARTS, OptimizerSettings
+from ff_planner.starts import Start, given_starts, sample_starts
+from ff_planner.worker import worker_cost
 
 CACHE_VERSION = 1
 """Part of every cache key: bumped when a task's computation changes, so old results are not reused."""
@@ -124,7 +119,7 @@ def screening_task(problem: PlanningProblem, settings: OptimizerSettings) -> dic
 def start_task(problem: PlanningProblem, start: Start, settings: OptimizerSettings) -> dict:
     """One optimisation start (run in a worker), as plain data: its row of the point's table, and the
     base attitude change along the tracked arc from its best configuration."""
-    cost = _worker_cost(problem)
+    cost = worker_cost(problem)
     outcome = optimize_start(cost, start, settings)
     trajectory = cost.trajectory(outcome.q)
     result = outcome.result

@@ -17,6 +17,8 @@ import pathlib
 import sys
 import time
 
+from ff_planner.progress import show_progress
+
 DEFAULT_CACHE = pathlib.Path.home() / ".cache" / "ff" / "envelope"
 
 
@@ -149,13 +151,12 @@ def _format_time(seconds: float | None) -> str:
 
 def progress_bar(progress) -> None:
     """``[#####.....] 12/50 tasks (3 cached), 0:41 elapsed, ETA 1:52`` on stderr, redrawn in place."""
-    width = 30
-    done = progress.done * width // max(1, progress.total)
-    sys.stderr.write(
-        f"\r[{'#' * done}{'.' * (width - done)}] {progress.done}/{progress.total} tasks "
-        f"({progress.cached} cached), {_format_time(progress.elapsed)} elapsed, ETA {_format_time(progress.eta)} "
+    show_progress(
+        progress.done,
+        progress.total,
+        f"{progress.done}/{progress.total} tasks ({progress.cached} cached), "
+        f"{_format_time(progress.elapsed)} elapsed, ETA {_format_time(progress.eta)} ",
     )
-    sys.stderr.flush()
 
 
 def table(envelope: dict) -> str:

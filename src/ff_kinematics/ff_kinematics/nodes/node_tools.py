@@ -97,7 +97,15 @@ def declare_configs(node, *config_classes):
     that it does not declare is logged as a warning naming it: a misspelt or misdirected parameter is
     never ignored in silence (a shared ``/**`` file stays usable: it is a warning, not an error)."""
     values = {}
-    overrides = node._parameter_overrides  # rclpy's parsed --ros-args -p / --params-file values
+    # rclpy's parsed --ros-args -p / --params-file values, read from its private attribute: rclpy has no
+    # public read of a node's overrides before they are declared. Its public alternative,
+    # Node(automatically_declare_parameters_from_overrides=True), declares every override with the type
+    # it was given and an empty descriptor; each would then have to be undeclared and declared again with
+    # its range, description and type (an integer given for a double re-typed on the way), and the
+    # unknown ones undeclared again, in every node's constructor, while the node's parameter services
+    # already answer. One dictionary read (unchanged from rclpy Foxy to Jazzy) is the smaller dependence;
+    # test_any_robot.py's warning about an undeclared override fails if it goes.
+    overrides = node._parameter_overrides
     for declared in node_parameters(*config_classes):
         _coerce_override(overrides, declared)
         try:

@@ -18,6 +18,8 @@ import math
 import pathlib
 import sys
 
+from ff_planner.progress import show_progress
+
 DEG = math.pi / 180.0
 
 
@@ -206,13 +208,12 @@ def write_plots(answer: dict, directory: pathlib.Path) -> list[pathlib.Path]:
 
 
 def _progress(feedback) -> None:
-    width = 30
-    done = feedback.finished_starts * width // max(1, feedback.total_starts)
-    sys.stderr.write(
-        f"\r[{'#' * done}{'.' * (width - done)}] {feedback.finished_starts}/{feedback.total_starts} starts, "
-        f"best {feedback.best_arc_deg:.1f} deg, {feedback.evaluations} evaluations"
+    show_progress(
+        feedback.finished_starts,
+        feedback.total_starts,
+        f"{feedback.finished_starts}/{feedback.total_starts} starts, best {feedback.best_arc_deg:.1f} deg, "
+        f"{feedback.evaluations} evaluations",
     )
-    sys.stderr.flush()
 
 
 def call_planner(args):

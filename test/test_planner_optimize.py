@@ -191,3 +191,16 @@ def test_guess_outside_the_limits_or_of_another_arm_is_refused():
         build_starts(PROBLEM, OptimizerSettings(figure4_sets=False, initial_guesses=((3.0,) * 7,)))
     with pytest.raises(ValueError, match="initial guess 1 must have 7 entries"):
         build_starts(PROBLEM, OptimizerSettings(figure4_sets=False, initial_guesses=((0.0,) * 6,)))
+
+
+def test_every_name_the_package_exports_is_what_it_names_not_a_module():
+    """`from ff_planner import X` for each exported X, after the submodules are loaded (a submodule binds
+    its own name on the package, which shadowed the function `optimize` once)."""
+    import types
+
+    import ff_planner
+    import ff_planner.optimize  # noqa: F401
+
+    for name in ff_planner.__all__:
+        assert not isinstance(getattr(ff_planner, name), types.ModuleType), name
+    assert callable(ff_planner.optimize.optimize) and ff_planner.Planner is ff_planner.optimize.Planner

@@ -11,6 +11,8 @@
 5.0
 
 Names are loaded on first use, so ``ff --help`` (which imports :mod:`ff_planner.nodes.optimize_cli`) stays light.
+The function :func:`ff_planner.optimize.optimize` is not among them: the package's attribute ``optimize``
+is its submodule (Python binds it there on import), so ``from ff_planner.optimize import optimize``.
 """
 
 import importlib
@@ -29,7 +31,6 @@ _EXPORTS = {
     "Start": "ff_planner.optimize",
     "StartOutcome": "ff_planner.optimize",
     "build_starts": "ff_planner.optimize",
-    "optimize": "ff_planner.optimize",
     "optimize_start": "ff_planner.optimize",
 }
 

@@ -199,7 +199,7 @@ def test_every_name_the_package_exports_is_what_it_names_not_a_module():
     import types
 
     import ff_planner
-    import ff_planner.optimize  # noqa: F401
+    import ff_planner.optimize
 
     for name in ff_planner.__all__:
         assert not isinstance(getattr(ff_planner, name), types.ModuleType), name

@@ -24,6 +24,7 @@ setup(
             f"teleop_node = {PACKAGE}.nodes.teleop_node:main",
             f"operator_station = {PACKAGE}.nodes.operator_station:main",
             f"keyboard_station = {PACKAGE}.nodes.keyboard_station:main",
+            f"track_start = {PACKAGE}.nodes.track_start:main",
         ],
     },
 )

@@ -3,17 +3,21 @@
 First the planner (ff_planner's node, asked through `ff optimize`) gives the optimal initial
 configuration of section 5 and the chaser's pose for it; then the approach runs twice, from that
 planned start and from a naive one. In each, ff_sim carries `tecsas` with the target spinning at
-4 deg/s; the end-effector starts on the docking point (which moves on a 0.4 m circle), oriented as it
-must be relative to the target, as in the planner's problem (or ``standoff`` m off it). ff_teleop tracks
+4 deg/s from the instant ff_teleop tracks (track_start: before, the target is held at rest, so tracking begins
+where the plan assumed); the end-effector starts on the docking point (which moves on a 0.4 m circle), oriented
+as it must be relative to the target, as in the planner's problem (or ``standoff`` m off it). ff_teleop tracks
 the docking frame by (13) while the scripted operator station holds the end-effector there (or closes the
 standoff) with the reaction delay, gain and tremor of a human. After ``duration`` s everything stops, the bag is
-read back and the summary printed: arc tracked, tracking error (RMS, max), minimum manipulability,
+read back and the summary printed, every row over the tracked span (ff_planner.tracked: from the start of
+tracking to the first constraint of Figure 3 exceeded, or the run's end, as the planner counts): arc tracked,
+the ee's distance to the docking point when tracking began, tracking error (RMS, max), minimum manipulability,
 maximum joint rate, minimum distance between the satellites, the closest approach to a singular region
 of section 4 (computed once before the runs, given to ff_kinematics and ff_teleop; ff_teleop's status carries the
 distance), base
 attitude change, and why tracking stopped if it did. Plots go next to the bag as ``<bag>.png``.
 
     python -m ff_bringup.teleop_demo [--bag-root bags] [--duration 60] [--standoff 0] [--no-planner]
+        [--urdf robot.urdf --ee-frame tool0] [--naive-start q1,...,qn] [--json summary.json]
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ import pinocchio as pin
 
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_kinematics.sources import RobotSource
+from ff_planner.cost import TrackingCost, start_near_middle
+from ff_planner.problem import PlanningProblem
+from ff_planner.tracked import TrackedSpan, tracked_span
 from ff_teleop.resolver import Status
 
 # A start chosen by hand (a coarse random search for a configuration that tracks at all): the tool on the
@@ -40,14 +47,6 @@ from ff_teleop.resolver import Status
 NAIVE_START = (0.392, -0.475, -0.45, 1.43, -1.133, 0.497, -1.728)
 IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 SPIN_RATE = math.radians(4.0)
-# Conditions that mean the commanded motion was not achieved, i.e. the paper's constraints acting.
-LIMITING = (
-    Status.DECELERATE_FOR_SINGULARITY,
-    Status.HALT_FOR_SINGULARITY,
-    Status.JOINT_RATE_SCALED,
-    Status.JOINT_BOUND,
-    Status.TOO_CLOSE_TO_TARGET,
-)
 
 
 def tool_in_target(satellite: TargetSatellite, standoff: float) -> pin.SE3:
@@ -64,6 +63,25 @@ def start_state(robot, satellite, q0, base_pose, standoff: float, spin_rate: flo
     return pin.SE3ToXYZQUAT(target), target.rotation @ np.array([0.0, 0.0, spin_rate])
 
 
+@dataclasses.dataclass(frozen=True)
+class Constraints:
+    """The constraints of Figure 3 a run is judged by: the planner's problem's (ff_planner.tracked)."""
+
+    lower: np.ndarray  # rad, joint limits
+    upper: np.ndarray
+    min_distance: float  # m, chaser-target
+    min_manipulability: float
+
+    @classmethod
+    def of(cls, problem: PlanningProblem) -> Constraints:
+        return cls(problem.lower, problem.upper, problem.min_distance, problem.min_manipulability)
+
+
+# Statuses of cycles in which no tracking step ran (no command yet or any more, paused): not samples.
+NOT_RESOLVED = (Status.COMMAND_STALE.value, Status.PAUSED.value)
+REFUSED = (Status.HALT_FOR_SINGULARITY.value, Status.INVALID_COMMAND.value)
+
+
 @dataclasses.dataclass
 class RunSeries:
     """Signals of a recorded approach, on the time of the teleop status (s from the first)."""
@@ -71,61 +89,108 @@ class RunSeries:
     time: np.ndarray
     code: np.ndarray
     text: list[str]
+    scale: np.ndarray  # ff_teleop's rate-limit scale (1: none; < 1: the rates were 1/scale times the limit)
     position_error: np.ndarray  # m, ff_teleop's tracking error to its reference
     orientation_error: np.ndarray  # rad
     manipulability: np.ndarray
     min_distance: np.ndarray
     singular_region_distance: np.ndarray  # m, NaN until ff_teleop has the regions
     state_time: np.ndarray
+    joint_positions: np.ndarray  # (K, n) rad
     docking_distance: np.ndarray  # m, ee to docking point, from the simulator's own poses
     max_joint_rate: np.ndarray  # rad/s
-    base_attitude_change: np.ndarray  # rad, from the initial base attitude
-    target_angle: np.ndarray  # rad, the target's rotation since the start
+    base_attitude: np.ndarray  # (K, 4) quaternion x y z w of the base
+    target_angle: np.ndarray  # rad, the target's rotation since the start, accumulated
+    motion_start: float  # s: when the target began to turn (tracking began), -inf: turning from the start
 
-    def summary(self) -> dict:
-        """The run's figures over its tracking window: from the first cycle the resolver ran to the first
-        limiting one (or the last it ran); statistics over the cycles in it that the resolver ran."""
-        resolved = self.code != Status.COMMAND_STALE.value
-        start = int(np.argmax(resolved)) if resolved.any() else 0
-        last = len(self.code) - 1 - int(np.argmax(resolved[::-1])) if resolved.any() else len(self.code) - 1
-        limited = np.isin(self.code, [s.value for s in LIMITING]) & (np.arange(len(self.code)) >= start)
-        stop = int(np.argmax(limited)) if limited.any() else last
-        angle_at = lambda t: float(np.interp(t, self.state_time, self.target_angle))  # noqa: E731
-        window = start + np.flatnonzero(resolved[start : stop + 1])
+    def span(self, constraints: Constraints) -> tuple[TrackedSpan, np.ndarray]:
+        """The run's tracked span by the one definition (ff_planner.tracked), over its samples: the statuses
+        of the tracking steps that ran from the instant the target began to turn (that instant first); and
+        those samples' status indices (-1: the instant the target began to turn, when no status fell on it)."""
+        samples = np.flatnonzero((self.time >= self.motion_start) & ~np.isin(self.code, NOT_RESOLVED))
+        if samples.size == 0:
+            raise RuntimeError("the run recorded no tracking step after the target began to turn")
+        time = self.time[samples]
+        # The newest joint state at each status (ff_sim stops a joint on its limit: margin 0, not below).
+        latest = np.clip(np.searchsorted(self.state_time, time, side="right") - 1, 0, None)
+        q = self.joint_positions[latest]
+        scale = self.scale[samples]
+        margins = np.column_stack([
+            np.minimum(q - constraints.lower, constraints.upper - q).min(axis=1),
+            np.where(scale < 1.0, 1.0 - 1.0 / np.maximum(scale, 1e-12), np.inf),  # unscaled: inside
+            self.min_distance[samples] - constraints.min_distance,
+            self.manipulability[samples] - constraints.min_manipulability,
+        ])  # fmt: skip
+        refused = np.isin(self.code[samples], REFUSED)
+        if math.isfinite(self.motion_start) and self.motion_start < time[0]:
+            # The span starts when the target does, also when the first step after it came late (a stale
+            # cycle is no sample: it neither tracks nor exceeds a constraint).
+            time = np.concatenate(([self.motion_start], time))
+            margins = np.vstack((np.full(margins.shape[1], np.inf), margins))
+            refused = np.concatenate(([False], refused))
+            samples = np.concatenate(([-1], samples))
+        turned = np.interp(time, self.state_time, self.target_angle)
+        return tracked_span(time, turned, margins, refused), samples
+
+    def summary(self, constraints: Constraints) -> dict:
+        """The run's figures, every one over its tracked span (:meth:`span`): from the instant the target
+        began to turn (tracking began) to the first constraint exceeded, or to the run's last tracking step."""
+        span, samples = self.span(constraints)
+        window = samples[: span.end]
+        window = window[window >= 0]  # the statuses inside
+        if window.size == 0:
+            raise RuntimeError("the run tracked no step before it stopped")
+        inside = (self.state_time >= span.start_time) & (self.state_time <= span.stop_time)
+        at = lambda series, t: float(np.interp(t, self.state_time, series))  # noqa: E731
+        first = int(np.searchsorted(self.state_time, span.start_time))
+        attitude = self.base_attitude[inside]
+        turned_base = 2.0 * np.arccos(
+            np.clip(np.abs(attitude @ self.base_attitude[min(first, len(self.base_attitude) - 1)]), 0.0, 1.0)
+        )
         region_distances = self.singular_region_distance[window]
         region_distances = region_distances[~np.isnan(region_distances)]
+        if span.stop_reason is None:
+            why = "did not stop (run ended)"
+        else:
+            why = f"{span.stop_reason.value}: {self.text[samples[min(span.end, samples.size - 1)]]}"
         return {
-            "arc tracked (deg)": math.degrees(angle_at(self.time[stop]) - angle_at(self.time[start])),
-            "tracked for (s)": float(self.time[stop] - self.time[start]),
-            "stopped because": self.text[stop] if limited.any() else "did not stop (run ended)",
+            "tracking began at (s)": span.start_time,
+            "ee to docking point then (mm)": 1e3 * at(self.docking_distance, span.start_time),
+            "arc tracked (deg)": span.arc_deg,
+            "tracked for (s)": span.duration,
+            "stopped because": why,
             "position error RMS (mm)": 1e3 * float(np.sqrt(np.mean(self.position_error[window] ** 2))),
             "position error max (mm)": 1e3 * float(self.position_error[window].max()),
             "orientation error RMS (mrad)": 1e3
             * float(np.sqrt(np.mean(self.orientation_error[window] ** 2))),
             "orientation error max (mrad)": 1e3 * float(self.orientation_error[window].max()),
-            "final distance ee to docking point (mm)": 1e3 * float(self.docking_distance[-1]),
+            "max ee to docking point (mm)": 1e3 * float(self.docking_distance[inside].max(initial=0.0)),
+            "ee to docking point at the end (mm)": 1e3 * at(self.docking_distance, span.stop_time),
             "min manipulability": float(self.manipulability[window].min()),
-            "max joint rate (deg/s)": math.degrees(float(self.max_joint_rate.max())),
+            "max joint rate (deg/s)": math.degrees(float(self.max_joint_rate[inside].max(initial=0.0))),
             "min chaser-target distance (m)": float(self.min_distance[window].min()),
             "min distance to a singular region (m)": float(region_distances.min())
             if region_distances.size
             else math.nan,
-            "base attitude change (deg)": math.degrees(float(self.base_attitude_change.max())),
+            "base attitude change (deg)": math.degrees(float(turned_base.max(initial=0.0))),
         }
 
 
 def read_run(bag_dir: pathlib.Path, robot: FreeFloatingRobot, satellite: TargetSatellite) -> RunSeries:
     from ff_bag.messages import decoded_messages
-    from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array
+    from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array, twist_to_array
 
-    statuses, joint_states, base_poses, target_poses = [], {}, {}, {}
-    topics = ["/ff_teleop/status", "/joint_states", "/base_pose", "/target_pose"]
+    statuses, joint_states, base_poses, target_poses, spinning = [], {}, {}, {}, []
+    topics = ["/ff_teleop/status", "/joint_states", "/base_pose", "/target_pose", "/target_twist"]
     for topic, _, message in decoded_messages(bag_dir, topics):
         stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
         if topic == "/ff_teleop/status":
             statuses.append((stamp, message))
         elif topic == "/joint_states":
             joint_states[stamp] = joint_state_to_arrays(message, robot.joint_names)
+        elif topic == "/target_twist":
+            if np.linalg.norm(twist_to_array(message)[3:]) > 0.0:
+                spinning.append(stamp)
         else:
             (base_poses if topic == "/base_pose" else target_poses)[stamp] = pose_to_array(message)
     stamps = sorted(set(joint_states) & set(base_poses) & set(target_poses))
@@ -133,10 +198,9 @@ def read_run(bag_dir: pathlib.Path, robot: FreeFloatingRobot, satellite: TargetS
         raise RuntimeError(f"{bag_dir}: the run recorded no teleop status or no simulator state")
     t0 = statuses[0][0]
     docking_of_tool = tool_in_target(satellite, 0.0)
-    first_base = pin.XYZQUATToSE3(base_poses[stamps[0]]).rotation
     previous_target = pin.XYZQUATToSE3(target_poses[stamps[0]]).rotation
     target_angle = 0.0  # accumulated step by step, so that it goes on past half a turn
-    rows = []
+    rows, positions, attitudes = [], [], []
     for stamp in stamps:
         (q, qdot), base, target = joint_states[stamp], base_poses[stamp], target_poses[stamp]
         ee = pin.XYZQUATToSE3(robot.ee_pose(q, base))
@@ -148,33 +212,39 @@ def read_run(bag_dir: pathlib.Path, robot: FreeFloatingRobot, satellite: TargetS
             (stamp - t0) * 1e-9,
             np.linalg.norm(ee.translation - docking.translation),
             np.abs(qdot).max() if qdot is not None else 0.0,
-            np.linalg.norm(pin.log3(first_base.T @ pin.XYZQUATToSE3(base).rotation)),
             target_angle,
         ))  # fmt: skip
+        positions.append(q)
+        attitudes.append(base[3:])
     state = np.array(rows)
     return RunSeries(
         time=np.array([(stamp - t0) * 1e-9 for stamp, _ in statuses]),
         code=np.array([m.code for _, m in statuses]),
         text=[m.text for _, m in statuses],
+        scale=np.array([m.scale for _, m in statuses]),
         position_error=np.array([m.position_error for _, m in statuses]),
         orientation_error=np.array([m.orientation_error for _, m in statuses]),
         manipulability=np.array([m.manipulability for _, m in statuses]),
         min_distance=np.array([m.min_distance for _, m in statuses]),
         singular_region_distance=np.array([m.singular_region_distance for _, m in statuses]),
         state_time=state[:, 0],
+        joint_positions=np.array(positions),
         docking_distance=state[:, 1],
         max_joint_rate=state[:, 2],
-        base_attitude_change=state[:, 3],
-        target_angle=state[:, 4],
+        base_attitude=np.array(attitudes),
+        target_angle=state[:, 3],
+        motion_start=(min(spinning) - t0) * 1e-9 if spinning else -math.inf,
     )
 
 
-def plot(series: RunSeries, path: pathlib.Path, title: str) -> None:
+def plot(series: RunSeries, span: TrackedSpan, path: pathlib.Path, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    attitude = series.base_attitude
+    base_change = 2.0 * np.arccos(np.clip(np.abs(attitude @ attitude[0]), 0.0, 1.0))
     figure, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
     panels = [
         (axes[0, 0], series.time, 1e3 * series.position_error, "tracking position error (mm)"),
@@ -185,7 +255,7 @@ def plot(series: RunSeries, path: pathlib.Path, title: str) -> None:
         (
             axes[2, 1],
             series.state_time,
-            np.degrees(series.base_attitude_change),
+            np.degrees(base_change),
             "base attitude change (deg)",
         ),
     ]
@@ -197,8 +267,10 @@ def plot(series: RunSeries, path: pathlib.Path, title: str) -> None:
     axes[2, 0].axhline(0.5, color="r", linestyle="--", linewidth=0.8)
     axes[0, 0].plot(series.state_time, 1e3 * series.docking_distance, label="ee to docking point", alpha=0.6)
     axes[0, 0].legend()
+    for axis in axes.flat:
+        axis.axvspan(span.start_time, span.stop_time, color="g", alpha=0.08)
     for axis in axes[2]:
-        axis.set_xlabel("time (s)")
+        axis.set_xlabel("time (s), shaded: the tracked span")
     figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(path, dpi=100)
@@ -309,6 +381,36 @@ def print_summaries(summaries: dict[str, dict]) -> None:
         print(f"{name}: stopped because: {summaries[name]['stopped because']}")
 
 
+def naive_start(problem: PlanningProblem, given: str) -> tuple[list[float] | None, str]:
+    """The naive start's joint positions and where they come from: ``given`` (comma-separated rad), the
+    hand-picked one on tecsas, else the feasible configuration nearest the middle of the joint ranges; None
+    (and why) when there is none."""
+    robot = problem.chaser
+    if given:
+        naive = [float(v) for v in given.split(",")]
+        if len(naive) != robot.n:
+            raise RuntimeError(f"--naive-start has {len(naive)} values, {robot.name} has {robot.n} joints")
+        return naive, "given"
+    if robot.name == "tecsas" and robot.n == len(NAIVE_START):
+        return list(NAIVE_START), "hand-picked"
+    q = start_near_middle(TrackingCost(problem))
+    if q is None:
+        return None, (
+            "no configuration near the middle of the joint ranges is feasible at t = 0 (the chaser-target "
+            "distance, manipulability and rate limits of the planner's problem); give one with --naive-start"
+        )
+    return q.tolist(), "the feasible configuration nearest the middle of the joint ranges"
+
+
+def predicted_over(answer: dict, duration: float) -> str:
+    """The planner's prediction over a run of ``duration`` s (the target turning at SPIN_RATE)."""
+    if answer["stop_time"] <= duration:
+        return (
+            f"{answer['arc_deg']:.1f} deg, stopped by {answer['stop_reason']} at {answer['stop_time']:.1f} s"
+        )
+    return f"{math.degrees(SPIN_RATE * duration):.1f} deg over the run's {duration:g} s, not stopped"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag-root", default="bags", help="directory the run's bags are written under")
@@ -322,11 +424,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-planner", action="store_true", help="run the naive start only")
     parser.add_argument("--urdf", default="", help="the chaser's URDF (root link: the base); default tecsas")
     parser.add_argument("--ee-frame", default="ee", help="the tool frame of --urdf's robot")
+    parser.add_argument("--json", default="", help="also write the summaries here, with each run's bag")
     parser.add_argument(
         "--naive-start",
         default="",
         help="comma-separated joint positions (rad) of the naive start; default the hand-picked one on "
-        "tecsas, none on another robot",
+        "tecsas, on another robot the feasible configuration nearest the middle of the joint ranges",
     )
     args = parser.parse_args(argv)
     source = RobotSource(urdf_path=args.urdf, ee_frame=args.ee_frame)
@@ -334,21 +437,23 @@ def main(argv: list[str] | None = None) -> int:
     starts = {}
     try:
         robot = source.load()
-        naive = [float(v) for v in args.naive_start.split(",")] if args.naive_start else None
-        if naive is None and not args.urdf:
-            naive = list(NAIVE_START)
-        if naive is not None and len(naive) != robot.n:
-            raise RuntimeError(f"--naive-start has {len(naive)} values, {robot.name} has {robot.n} joints")
+        problem = PlanningProblem(robot=robot)
+        constraints = Constraints.of(problem)
+        naive, origin = naive_start(problem, args.naive_start)
         if args.no_planner and naive is None:
-            raise RuntimeError("--no-planner with a robot of one's own needs --naive-start")
+            raise RuntimeError(f"--no-planner, and no naive start for {robot.name}: {origin}")
         if not args.no_planner:
             answer = ask_planner(source)
             print(
                 f"planner: q0 = {np.round(answer['joint_positions'], 3).tolist()}, predicted arc "
-                f"{answer['arc_deg']:.1f} deg ({answer['stop_reason']}), {answer['compute_time']:.1f} s"
+                f"{answer['arc_deg']:.1f} deg ({answer['stop_reason']} at {answer['stop_time']:.1f} s; over "
+                f"this run: {predicted_over(answer, args.duration)}), {answer['compute_time']:.1f} s"
             )
             starts["planned start"] = (answer["joint_positions"], answer["base_pose"])
-        if naive is not None:
+        if naive is None:
+            print(f"demo: no naive run on {robot.name}: {origin}")
+        else:
+            print(f"naive start: q0 = {np.round(naive, 3).tolist()} ({origin})")
             starts["naive start"] = (naive, IDENTITY_POSE)
         regions_file = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_singular_regions.json"
         regions_file.parent.mkdir(parents=True, exist_ok=True)
@@ -357,18 +462,27 @@ def main(argv: list[str] | None = None) -> int:
         except RuntimeError as error:  # e.g. an arm section 4's algorithm does not cover: run without
             print(f"demo: no singular regions for {robot.name} ({error})", file=sys.stderr)
             regions_file = None
-        summaries = {}
+        summaries, bags = {}, {}
         for name, (q0, base_pose) in starts.items():
             bag_dir = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_{name.split()[0]}"
             series = run_approach(bag_dir, source, q0, base_pose, args.duration, args.standoff, regions_file)
-            summaries[name] = series.summary()
+            span, _ = series.span(constraints)
+            summaries[name] = series.summary(constraints)
+            bags[name] = str(bag_dir)
             figure = bag_dir.with_suffix(".png")
-            plot(series, figure, f"ff grasp approach from the {name} (q0 = {np.round(q0, 3).tolist()})")
+            plot(series, span, figure, f"ff grasp approach from the {name} (q0 = {np.round(q0, 3).tolist()})")
             print(f"\n{name}: bag {bag_dir}, plots {figure}")
     except (RuntimeError, ValueError) as error:
         print(f"demo: {error}", file=sys.stderr)
         return 1
     print_summaries(summaries)
+    if args.json:
+        runs = {name: {"bag": bags[name], "summary": summaries[name]} for name in summaries}
+        pathlib.Path(args.json).write_text(json.dumps(runs, indent=1))
+    print(
+        "\nEvery row covers the tracked span: from the instant the target began to turn (ff_teleop tracking) "
+        "to the first constraint of Figure 3 exceeded, or to the run's end (docs/planner.md)."
+    )
     return 0
 
 

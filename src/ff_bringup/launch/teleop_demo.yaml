@@ -1,6 +1,7 @@
 # The grasp approach of section 5.2: ff_sim (tecsas, target spinning at 4 deg/s, docking point on a
 # 0.4 m circle), ff_kinematics, ff_teleop in tracking mode, the scripted operator station closing the
-# standoff to the docking point, everything recorded. Run by `make demo` (python -m ff_bringup.teleop_demo),
+# standoff to the docking point, everything recorded. The target is held at rest until ff_teleop tracks;
+# track_start then sets it turning (ff_sim/reset), so tracking begins where the plan assumed. Run by `make demo` (python -m ff_bringup.teleop_demo),
 # which computes the start arguments; by hand:
 #   ff launch install/ff_bringup/share/ff_bringup/launch/teleop_demo.yaml bag_dir:=bags/x q0:="[...]" ...
 arguments:
@@ -32,8 +33,14 @@ processes:
       - -p
       - "target_initial_pose:=$(var target_pose)"
       - -p
-      - "target_angular_velocity:=$(var target_angular_velocity)"
+      - "target_angular_velocity:=[0.0, 0.0, 0.0]"   # at rest until tracking begins (track_start)
     ready: "simulating"
+  - name: track_start
+    package: ff_teleop
+    executable: track_start
+    ros_arguments: [-p, "target_angular_velocity:=$(var target_angular_velocity)"]
+    required: false   # it exits once the target turns
+    ready: "track start: waiting"
   - name: ff_kinematics
     package: ff_kinematics
     executable: kinematics_node

@@ -2,6 +2,7 @@
 
 - :mod:`ff_planner.problem`: the problem of section 5.2 (:class:`PlanningProblem`, the paper's defaults).
 - :mod:`ff_planner.cost`: Figure 3's cost, the arc tracked from q0 (:class:`TrackingCost`).
+- :mod:`ff_planner.tracked`: what "tracked" means, for a prediction and a recorded run (:func:`tracked_span`).
 - :mod:`ff_planner.optimize`: multi-start SQP over a worker pool (:class:`Planner`, :func:`optimize`).
 
 >>> from ff_planner import PlanningProblem, TrackingCost
@@ -16,10 +17,12 @@ import importlib
 _EXPORTS = {
     "FIGURE_4_SETS": "ff_planner.problem",
     "PlanningProblem": "ff_planner.problem",
-    "StopReason": "ff_planner.cost",
+    "StopReason": "ff_planner.tracked",
     "TrackingCost": "ff_planner.cost",
     "TrackingResult": "ff_planner.cost",
     "TrackingTrajectory": "ff_planner.cost",
+    "TrackedSpan": "ff_planner.tracked",
+    "tracked_span": "ff_planner.tracked",
     "METHODS": "ff_planner.optimize",
     "Optimization": "ff_planner.optimize",
     "OptimizerSettings": "ff_planner.optimize",

@@ -13,16 +13,17 @@ tracking mode, step by step:
    of the base pose (:func:`ff_kinematics.integrate`).
 
 Tracking stops when the first constraint is exceeded: joint limits, joint rate, chaser-target distance,
-manipulability. Each is a margin g(state) >= 0; the crossing g = 0 is interpolated linearly between
+manipulability — the one definition of :mod:`ff_planner.tracked`, which the demo applies to a recorded
+run. Each is a margin g(state) >= 0; the crossing g = 0 is interpolated linearly between
 the last step inside and the first outside (for the joint limits, along the step's commanded motion,
-which is linear in time), so the arc is a continuous function of q0 and finite differences see a slope.
+which is linear in time: ff_sim's plant stops a joint on its limit, so a sampled state never shows it
+outside), so the arc is a continuous function of q0 and finite differences see a slope.
 Without it the arc is a staircase of dt-sized steps, flat almost everywhere.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from collections.abc import Callable
 
@@ -32,19 +33,8 @@ import pinocchio as pin
 from ff_kinematics import TumblingTarget, integrate
 from ff_kinematics.simulation import plant_joint_rates
 from ff_planner.problem import PlanningProblem
+from ff_planner.tracked import CONSTRAINTS, StopReason, crossing, zero_fraction
 from ff_teleop import ZERO_TWIST, Controller, ControllerConfig, Resolver, Status
-
-
-class StopReason(enum.Enum):
-    """Why tracking ended (the constraint that was exceeded first, or the arc cap)."""
-
-    JOINT_LIMIT = "joint_limit"
-    JOINT_RATE = "joint_rate"
-    DISTANCE = "distance"
-    MANIPULABILITY = "manipulability"
-    ARC_CAP = "arc_cap"
-    RESOLVER = "resolver"
-    """The resolver refused the state (e.g. the pure pseudo-inverse (2) does not exist there)."""
 
 
 class Cancelled(Exception):
@@ -53,10 +43,6 @@ class Cancelled(Exception):
 
 CANCEL_CHECK_STEPS = 128
 """A tracking simulation looks at :attr:`TrackingCost.should_stop` every this many steps (0.1 to 0.3 s)."""
-
-
-CONSTRAINTS = (StopReason.JOINT_LIMIT, StopReason.JOINT_RATE, StopReason.DISTANCE, StopReason.MANIPULABILITY)
-"""Order of the entries of a margin vector."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -296,15 +282,10 @@ class TrackingCost:
             refused = resolution.status in (Status.INVALID_COMMAND, Status.HALT_FOR_SINGULARITY)
             if refused:
                 return self._result(t, StopReason.RESOLVER, initial, k + 1, resolution.text)
-            violated = [i for i, margin in enumerate(margins) if margin < 0.0]
-            if violated:
-                if previous is None:  # already outside at t = 0
-                    i = min(violated, key=lambda i: margins[i])
-                    stop = 0.0
-                else:
-                    stop, i = min(
-                        (t - dt + dt * _zero_fraction(previous[i], margins[i]), i) for i in violated
-                    )
+            hit = crossing(previous, margins)  # the one definition (ff_planner.tracked)
+            if hit is not None:
+                fraction, i = hit
+                stop = 0.0 if previous is None else t - dt + dt * fraction
                 return self._result(stop, CONSTRAINTS[i], initial, k + 1, self._which(i, q, resolution))
             if t >= cap:
                 return self._result(cap, StopReason.ARC_CAP, initial, k + 1)
@@ -313,7 +294,7 @@ class TrackingCost:
             ahead = q + dt * commanded
             ahead_margin = self._joint_margin(ahead)
             if ahead_margin < 0.0:
-                stop = t + dt * _zero_fraction(margins[0], ahead_margin)
+                stop = t + dt * zero_fraction(margins[0], ahead_margin)
                 return self._result(
                     stop, StopReason.JOINT_LIMIT, initial, k + 1, self._which(0, ahead, resolution)
                 )
@@ -352,6 +333,29 @@ class TrackingCost:
         )
 
 
+def start_near_middle(cost: TrackingCost, candidates: int = 256, seed: int = 0) -> np.ndarray | None:
+    """A naive start: the configuration nearest the middle of the joint ranges (in units of each range) that
+    is feasible as the planner checks a start (every constraint margin at t = 0 positive): the middle itself,
+    else the nearest of ``candidates`` scrambled Sobol points over the limits; None when none is.
+
+    >>> from ff_planner.problem import PlanningProblem
+    >>> q = start_near_middle(TrackingCost(PlanningProblem(max_arc_deg=5.0)))
+    >>> q.shape, bool((TrackingCost(PlanningProblem(max_arc_deg=5.0)).initial_margins(q) > 0.0).all())
+    ((7,), True)
+    """
+    from scipy.stats import qmc
+
+    lower, upper = cost.lower, cost.upper
+    middle = 0.5 * (lower + upper)
+    draws = 2 ** math.ceil(math.log2(max(candidates, 2)))
+    sample = qmc.scale(qmc.Sobol(d=lower.size, scramble=True, seed=seed).random(draws), lower, upper)
+    order = np.argsort(np.linalg.norm((sample - middle) / (upper - lower), axis=1), kind="stable")
+    for q in [middle, *sample[order]]:
+        if (cost.initial_margins(q) > 0.0).all():
+            return q
+    return None
+
+
 _SAMPLED = (
     "time",
     "q",
@@ -382,10 +386,3 @@ def _sample(samples: dict, t: float, q: np.ndarray, base_pose: np.ndarray, resol
         strict=True,
     ):
         samples[name].append(value)
-
-
-def _zero_fraction(before: float, after: float) -> float:
-    """Where in [0, 1] a margin going linearly from ``before`` >= 0 to ``after`` < 0 crosses zero.
-
-    An unknown ``before`` (inf: never measured) puts the crossing at the end of the step."""
-    return before / (before - after) if math.isfinite(before) else 1.0

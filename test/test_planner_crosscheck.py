@@ -4,8 +4,8 @@
 In-process: ff_sim's plant (ff_kinematics.simulation.Simulation, 100 Hz) driven by ff_teleop's own
 Controller (the code teleop_node runs: its reference resynced on the end-effector when tracking starts,
 the planner's resolver settings), the stop detected per cycle from the resolver's result and the
-commanded step, the arc read off the target's attitude. A cross-process
-version (ff_sim and ff_teleop as processes, ff_sim/reset to the planner's answer) is the lead's.
+commanded step, the arc read off the target's attitude. Across processes: ff_sim and ff_teleop as nodes on a
+simulated clock the test advances in lockstep (test_predicted_arc_is_the_arc_the_node_processes_track).
 
 Tolerance: 1 deg at the planner's default dt = 0.5 s (docs/planner.md: over 16 random feasible starts
 the dt = 0.5 s arcs differ from dt = 0.01 s by at most 1.05 deg, median 0.65 deg; the 100 Hz cycle
@@ -13,6 +13,7 @@ itself adds up to 0.04 deg of stop-detection granularity).
 """
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -87,12 +88,24 @@ def test_predicted_arc_is_the_arc_the_node_processes_track():
     """The same check across processes: ff_sim and ff_teleop (tracking mode, the planner's resolver
     settings) run as nodes, started from the planner's chaser pose for q0; the target's spin is switched
     on through ff_sim/reset once ff_teleop tracks; the stop is the first status whose joint rates had to
-    be scaled, the arc the target's rotation until then. Tolerance 1.5 deg: the prediction's 1 deg, plus
-    the unsynchronised 100 Hz cycles of the two processes (0.04 deg each)."""
+    be scaled, the arc the target's rotation until then (its pose of that status's stamp).
+
+    The nodes run on a simulated clock (use_sim_time) that the test advances in lockstep, 10 ms at a time:
+    ff_sim steps its plant and publishes the state, ff_teleop computes its command from that state, and the
+    clock advances once the test has heard that cycle's status and command. So the processes run the 100 Hz
+    cycle the prediction models whatever the machine's load. On the wall clock they do not under load:
+    measured at load 10 on 2 cores, the test's idle operator (its zero twist) went stale every 0.1-0.3 s
+    and ff_teleop's state (base_pose older than state_timeout) as often, each halting the arm and
+    resyncing its reference off the docking point; the first rate-scaled cycle then came at 38.2 deg, at
+    0.8 deg, or at 1.0 deg against the predicted 32.6 (docs/planner.md). Tolerance 1.5 deg: the prediction's
+    1 deg, plus the cycle's one-step latency between the processes (0.04 deg a cycle)."""
     import dataclasses
 
     import rclpy
+    from builtin_interfaces.msg import Time
     from geometry_msgs.msg import PoseStamped, TwistStamped
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
 
     from ff_msgs.msg import TeleopStatus
     from ff_msgs.srv import ResetSimulation
@@ -106,69 +119,123 @@ def test_predicted_arc_is_the_arc_the_node_processes_track():
     config = dataclasses.asdict(problem.resolver_config())
     teleop_args = [arg for name, value in config.items() for arg in ("-p", f"{name}:={value}")]
     gain = [float(problem.tracking_gain)] * 6
+    sim_time = ("-p", "use_sim_time:=true")
     sim = NodeProcess.ros_node(
-        "ff_kinematics", "sim_node",
+        "ff_kinematics", "sim_node", *sim_time,
         "-p", f"initial_joint_positions:={list(q0)}",
         "-p", f"initial_base_pose:={problem.base_pose(q0).tolist()}",
         "-p", f"target_initial_pose:={problem.target_pose().tolist()}",
         "-p", "target_angular_velocity:=[0.0, 0.0, 0.0]",
     )  # fmt: skip
     teleop = NodeProcess.ros_node(
-        "ff_teleop", "teleop_node", "-p", "initial_mode:=track", "-p", f"tracking_gain:={gain}", *teleop_args
-    )
+        "ff_teleop", "teleop_node", *sim_time,
+        "-p", "initial_mode:=track", "-p", f"tracking_gain:={gain}", *teleop_args,
+        # A command each time a state arrives and only then, not on the watchdog's or the operator's beat
+        # (one at the instant of a state's would defer that state's by the rate cap, to the next cycle):
+        # the idle operator's zero twist is sent once when the target starts and holds to the end.
+        "-p", "publish_rate:=1.0", "-p", f"incoming_command_timeout:={COMMAND_HOLDS}",
+        "-p", "max_command_rate:=5000.0",
+    )  # fmt: skip
     rclpy.init()
     node = rclpy.create_node("planner_crosscheck")
-    statuses, target_poses = [], []
+    statuses, target_poses, commands = [], {}, []
     node.create_subscription(TeleopStatus, "/ff_teleop/status", statuses.append, 1000)
-    node.create_subscription(PoseStamped, "target_pose", target_poses.append, 1000)
+    node.create_subscription(
+        PoseStamped, "target_pose", lambda m: target_poses.setdefault(stamp_ns(m.header.stamp), m), 1000
+    )
+    node.create_subscription(Float64MultiArray, "joint_velocity_commands", commands.append, 1000)
+    clock_pub = node.create_publisher(Clock, "/clock", 10)
     twist_pub = node.create_publisher(TwistStamped, "/ff_teleop/twist_cmds", 10)
     reset = node.create_client(ResetSimulation, "/ff_sim/reset")
     zero = TwistStamped(twist=array_to_twist(np.zeros(6)))
     zero.header.frame_id = "world"
+    cycle_ns = int(NODE_SUITE_DT * 1e9)
+    assert predicted.stop_time < COMMAND_HOLDS - 1.0
+    now = [1000 * 10**9]  # ns of the simulated clock
+    heard_at = [None]  # commands heard when the cycle's state was
+    closed = []  # per cycle: whether it closed
 
-    def operator(condition):
-        def step():
-            zero.header.stamp = node.get_clock().now().to_msg()  # ff_teleop judges the stamp's age too
+    def tick(operator: bool = False):
+        """Advance the clock a cycle (with ``operator``, and the idle operator's zero twist of that instant)."""
+        now[0] += cycle_ns
+        stamp = Time(sec=now[0] // 10**9, nanosec=now[0] % 10**9)
+        clock_pub.publish(Clock(clock=stamp))
+        if operator:
+            zero.header.stamp = stamp  # ff_teleop judges the stamp's age too
             twist_pub.publish(zero)
+
+    def cycle_done():
+        """ff_sim's state of the current instant heard, and a command after it: the cycle is closed."""
+        if now[0] not in target_poses:
+            return False
+        if heard_at[0] is None:
+            heard_at[0] = len(commands)
+        return len(commands) > heard_at[0]
+
+    def pace():
+        """Wait for the cycle to close; a cycle the nodes skip (a timer that did not fire, a command
+        deferred by the rate cap) is let go after a second: the plant then steps two cycles at once."""
+        heard_at[0], deadline = None, time.monotonic() + 1.0
+        while not cycle_done() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        closed.append(cycle_done())
+
+    def free_running(condition):
+        def step():
+            tick(operator=True)
             return condition()
 
         return step
 
+    def is_scaled(status):
+        return stamp_ns(status.header.stamp) > start and status.flags & (1 << TeleopStatus.JOINT_RATE_SCALED)
+
     try:
         sim.wait_for_line("simulating")
         teleop.wait_for_line("teleop ready")
+        wait_for_subscribers(node, clock_pub, count=2)
         wait_for_subscribers(node, twist_pub)
         wait_for_publishers(node, "/ff_teleop/status")
         spin_until(node, reset.service_is_ready, what="/ff_sim/reset")
         spin_until(
-            node, operator(lambda: statuses and statuses[-1].code == TeleopStatus.NO_WARNING), what="tracking"
+            node,
+            free_running(lambda: statuses and statuses[-1].code == TeleopStatus.NO_WARNING),
+            what="tracking",
         )
         future = reset.call_async(
             ResetSimulation.Request(target_angular_velocity=problem.target_angular_velocity().tolist())
         )
-        spin_until(node, operator(future.done), what="the reset")
+        spin_until(node, future.done, what="the reset")
         assert future.result().success, future.result().message
-        spun_from = len(target_poses)
-        start = node.get_clock().now().to_msg()
-        is_after = lambda m: (m.header.stamp.sec, m.header.stamp.nanosec) >= (start.sec, start.nanosec)  # noqa: E731
-
-        def limited():
-            return any(is_after(s) and s.flags & (1 << TeleopStatus.JOINT_RATE_SCALED) for s in statuses)
-
-        spin_until(
-            node, operator(limited), timeout=predicted.stop_time + 60.0, what="the first rate-limited cycle"
-        )
+        start = now[0]
+        tick(operator=True)  # the zero twist that holds to the end (a twist within would defer a command)
+        pace()
+        for _ in range(int(min(predicted.stop_time + 5.0, COMMAND_HOLDS - 0.1) / NODE_SUITE_DT)):
+            if any(is_scaled(s) for s in statuses[-3:]):
+                break
+            tick()
+            pace()
     finally:
         node.destroy_node()
         rclpy.shutdown()
         assert teleop.stop() == 0, "".join(teleop.lines)
         assert sim.stop() == 0, "".join(sim.lines)
-    stop = next(s for s in statuses if is_after(s) and s.flags & (1 << TeleopStatus.JOINT_RATE_SCALED))
-    stop_ns = stop.header.stamp.sec * 10**9 + stop.header.stamp.nanosec
-    before = [
-        m for m in target_poses[spun_from:] if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec <= stop_ns
-    ]
-    first, last = pose_to_array(target_poses[spun_from - 1])[3:], pose_to_array(before[-1])[3:]
+    window = [s for s in statuses if stamp_ns(s.header.stamp) > start]
+    assert all(s.code != TeleopStatus.COMMAND_STALE for s in window), "a cycle did not track"
+    stop = next(s for s in window if is_scaled(s))
+    first = pose_to_array(target_poses[max(t for t in target_poses if t <= start)])[3:]
+    last = pose_to_array(target_poses[stamp_ns(stop.header.stamp)])[3:]
     tracked = 2.0 * math.degrees(math.acos(min(1.0, abs(float(first @ last)))))
+    print(  # the measurement, for the log of a failing run
+        f"predicted {predicted.arc_deg:.3f} deg, tracked {tracked:.3f} deg; {sum(closed)} of {len(closed)} cycles closed"
+    )
     assert tracked > 10.0
     assert predicted.arc_deg == pytest.approx(tracked, abs=1.5)
+
+
+COMMAND_HOLDS = 10.0
+"""s (simulated) an operator command holds in the cross-process run: ff_teleop's longest command timeout."""
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 10**9 + stamp.nanosec

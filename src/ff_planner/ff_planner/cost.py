@@ -336,19 +336,17 @@ class TrackingCost:
 def start_near_middle(cost: TrackingCost, candidates: int = 256, seed: int = 0) -> np.ndarray | None:
     """A naive start: the configuration nearest the middle of the joint ranges (in units of each range) that
     is feasible as the planner checks a start (every constraint margin at t = 0 positive): the middle itself,
-    else the nearest of ``candidates`` scrambled Sobol points over the limits; None when none is.
+    else the nearest of ``candidates`` uniform random points over the limits (numpy's generator: not the
+    planner's own Sobol sample, whose points it would return as they are); None when none is.
 
     >>> from ff_planner.problem import PlanningProblem
     >>> q = start_near_middle(TrackingCost(PlanningProblem(max_arc_deg=5.0)))
     >>> q.shape, bool((TrackingCost(PlanningProblem(max_arc_deg=5.0)).initial_margins(q) > 0.0).all())
     ((7,), True)
     """
-    from scipy.stats import qmc
-
     lower, upper = cost.lower, cost.upper
     middle = 0.5 * (lower + upper)
-    draws = 2 ** math.ceil(math.log2(max(candidates, 2)))
-    sample = qmc.scale(qmc.Sobol(d=lower.size, scramble=True, seed=seed).random(draws), lower, upper)
+    sample = np.random.default_rng(seed).uniform(lower, upper, size=(candidates, lower.size))
     order = np.argsort(np.linalg.norm((sample - middle) / (upper - lower), axis=1), kind="stable")
     for q in [middle, *sample[order]]:
         if (cost.initial_margins(q) > 0.0).all():

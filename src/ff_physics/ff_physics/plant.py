@@ -1,0 +1,266 @@
+"""A MuJoCo plant of the free-floating chaser and the tumbling target, with the kinematic plant's interface.
+
+The model is generated at run time (:func:`build_model`, through ``mujoco.MjSpec``) from the Pinocchio
+models the suite builds from its URDFs, so both see exactly the same bodies: one MuJoCo body per Pinocchio
+joint, placed by ``model.jointPlacements`` and carrying ``model.inertias`` (links joined by fixed joints are
+already merged there); a free joint for the chaser's base and one for the target; no gravity; no geoms
+yet (no contact: the capture tool of issue 19 comes next).
+
+The arm (and any reaction wheel) is velocity-controlled as :class:`ff_kinematics.simulation.Simulation`
+drives it: the same command hold and timeout, the same saturation and position stops
+(:func:`ff_kinematics.simulation.plant_joint_rates`), then an ideal velocity actuator per joint (gain
+:data:`VELOCITY_GAIN`) applies the torque that makes the joint follow the rate. The torques are internal
+forces (equal and opposite on the two bodies of a joint), so the base and the target respond only through
+the dynamics and the total momentum is conserved by the physics, not imposed: prescribing the joints'
+``qvel`` each step would instead overwrite the state and change the momentum at every step unless the
+base velocity were solved for too, which is the kinematic plant again. The implicit integrator makes the
+actuators' damping implicit, so any gain is stable and the joint rate after a step is the command to
+``M / (h kv)`` relative.
+
+Step and integrator chosen from measurements (docs/physics.md): MuJoCo's step is first order, so the
+errors halve with the step; at :data:`TIMESTEP` = 0.002 s with the ``implicit`` integrator (which keeps the
+Coriolis terms' derivatives: three times less momentum drift than ``implicitfast``), a 20 s approach of the
+reference tecsas_rw agrees with the kinematic plant to 3e-6 m and 2e-5 rad in base pose and 2e-7 rad in the
+joints, the total momentum of chaser + target drifts by 1e-4 of itself, and the plant runs at some 40x
+real time on one core (0.01 s: 90x, but five times the errors).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from ff_kinematics.conventions import as_pose, as_vector
+from ff_kinematics.robot import FreeFloatingRobot
+from ff_kinematics.simulation import ChaserState, PlantConfig, plant_joint_rates
+from ff_kinematics.target import TargetSatellite, TumblingTarget
+
+TIMESTEP = 0.002
+"""s: the largest MuJoCo step; :meth:`MujocoSimulation.step` splits a longer ``dt`` into equal sub-steps."""
+VELOCITY_GAIN = 1e7
+"""N m s/rad: the joints' velocity-actuator gain, high enough that a joint's rate after a step is its
+command to ``M / (h kv)`` ~ 1e-3 relative (M the largest joint-space inertia, some 1e2 kg m^2)."""
+TARGET_BODY = "target"
+BASE_BODY = "base"
+
+
+def _quaternion_wxyz(rotation: np.ndarray) -> np.ndarray:
+    x, y, z, w = pin.Quaternion(rotation).coeffs()
+    return np.array([w, x, y, z])
+
+
+def _axis(joint) -> tuple[int, np.ndarray]:
+    """(MuJoCo joint type, axis) of a 1-DOF Pinocchio joint: revolute (bounded or not) or prismatic."""
+    name = joint.shortname()
+    if "Unaligned" in name:
+        return (
+            mujoco.mjtJoint.mjJNT_SLIDE if "Prismatic" in name else mujoco.mjtJoint.mjJNT_HINGE
+        ), joint.axis
+    kind = mujoco.mjtJoint.mjJNT_SLIDE if name.startswith("JointModelP") else mujoco.mjtJoint.mjJNT_HINGE
+    return kind, np.eye(3)["XYZ".index(name[-1])]
+
+
+def _set_inertia(body, inertia: pin.Inertia) -> None:
+    tensor = inertia.inertia
+    body.explicitinertial = True
+    body.mass = max(inertia.mass, 1e-9)  # a massless arm link is legal in URDF; MuJoCo needs mass on a DOF
+    body.ipos = inertia.lever
+    body.fullinertia = [tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2]]
+
+
+def build_model(
+    robot: FreeFloatingRobot, satellite: TargetSatellite, gain: float = VELOCITY_GAIN
+) -> mujoco.MjModel:
+    """MjModel of the chaser (bodies from ``robot.model``) and the target, a velocity actuator per joint.
+
+    >>> model = build_model(FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference())
+    >>> model.nbody, model.nu, model.nq   # world, base, 7 links, target; 7 + 2 free joints
+    (10, 7, 21)
+    """
+    pinocchio = robot.model
+    spec = mujoco.MjSpec()
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICIT
+    spec.option.timestep = TIMESTEP
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    bodies = {0: spec.worldbody}
+    for joint_id in range(1, pinocchio.njoints):
+        placement = pinocchio.jointPlacements[joint_id]
+        body = bodies[pinocchio.parents[joint_id]].add_body(
+            name=BASE_BODY if joint_id == 1 else pinocchio.names[joint_id],
+            pos=placement.translation,
+            quat=_quaternion_wxyz(placement.rotation),
+        )
+        _set_inertia(body, pinocchio.inertias[joint_id])
+        if joint_id == 1:
+            body.add_freejoint(name=pinocchio.names[joint_id])
+        else:
+            kind, axis = _axis(pinocchio.joints[joint_id])
+            body.add_joint(name=pinocchio.names[joint_id], type=kind, axis=axis)
+        bodies[joint_id] = body
+    target = spec.worldbody.add_body(name=TARGET_BODY)
+    _set_inertia(target, pin.Inertia(satellite.mass, satellite.com, satellite.inertia))
+    target.add_freejoint(name=TARGET_BODY)
+    for name in robot.joint_names:
+        actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator.set_to_velocity(kv=gain)
+    return spec.compile()
+
+
+class MujocoTarget:
+    """The target as the MuJoCo plant moves it: :class:`ff_kinematics.target.TumblingTarget`'s read-outs."""
+
+    def __init__(self, satellite: TargetSatellite, data: mujoco.MjData, qpos: int, qvel: int):
+        self.satellite = satellite
+        self._data, self._qpos, self._qvel = data, qpos, qvel
+
+    def _placement(self) -> pin.SE3:
+        w, x, y, z = self._data.qpos[self._qpos + 3 : self._qpos + 7]
+        return pin.SE3(
+            pin.Quaternion(w, x, y, z).normalized().toRotationMatrix(),
+            self._data.qpos[self._qpos : self._qpos + 3].copy(),
+        )
+
+    def pose(self) -> np.ndarray:
+        """Pose 7-vector of the target frame in ``world``."""
+        return pin.SE3ToXYZQUAT(self._placement())
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """Angular velocity, world axes (MuJoCo's free joint holds it in body axes)."""
+        return self._placement().rotation @ self._data.qvel[self._qvel + 3 : self._qvel + 6]
+
+    def twist(self) -> np.ndarray:
+        """Twist of the target frame: its origin's velocity and the angular velocity, world axes."""
+        return np.concatenate((self._data.qvel[self._qvel : self._qvel + 3], self.angular_velocity))
+
+    def center_of_mass(self) -> np.ndarray:
+        """Centre of mass in ``world``."""
+        return self._placement().act(self.satellite.com)
+
+    @property
+    def linear_velocity(self) -> np.ndarray:
+        """Velocity of the centre of mass, world axes."""
+        offset = self._placement().rotation @ self.satellite.com
+        return self._data.qvel[self._qvel : self._qvel + 3] + np.cross(self.angular_velocity, offset)
+
+    def angular_momentum(self) -> np.ndarray:
+        """Angular momentum about the centre of mass, world axes."""
+        rotation = self._placement().rotation
+        return rotation @ self.satellite.inertia @ self._data.qvel[self._qvel + 3 : self._qvel + 6]
+
+
+class MujocoSimulation:
+    """Chaser + target in MuJoCo, with :class:`ff_kinematics.simulation.Simulation`'s interface.
+
+    >>> robot, satellite = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
+    >>> target = TumblingTarget.uniform_spin(satellite, [2.0, 0, 0, 0, 0, 0, 1], np.radians(4))
+    >>> sim = MujocoSimulation(robot, target, np.zeros(7), [0, 0, 0, 0, 0, 0, 1])
+    >>> for _ in range(100):  # a commander at 100 Hz (a command held longer than 0.5 s times out)
+    ...     sim.command(np.full(7, 0.05))
+    ...     sim.step(0.01)
+    >>> sim.state.q.round(4).tolist()  # 1 s at 0.05 rad/s
+    [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    >>> bool(np.degrees(np.linalg.norm(sim.target.angular_velocity)).round(6) == 4.0)
+    True
+    """
+
+    def __init__(
+        self,
+        robot: FreeFloatingRobot,
+        target: TumblingTarget,
+        q0: np.ndarray,
+        base_pose0: np.ndarray,
+        momentum: np.ndarray | None = None,
+        config: PlantConfig | None = None,
+        timestep: float = TIMESTEP,
+    ):
+        self.robot = robot
+        self.momentum = None if momentum is None else as_vector("momentum", momentum, 6)
+        self.config = config or PlantConfig()
+        self.timestep = float(timestep)
+        self.model = build_model(robot, target.satellite)
+        self.data = mujoco.MjData(self.model)
+        joints = [self.model.joint(name) for name in robot.joint_names]
+        self._qpos = np.array([int(j.qposadr[0]) for j in joints])
+        self._qvel = np.array([int(j.dofadr[0]) for j in joints])
+        base = self.model.joint(robot.model.names[1])
+        self._base_qpos, self._base_qvel = int(base.qposadr[0]), int(base.dofadr[0])
+        free = self.model.joint(TARGET_BODY)
+        self.target = MujocoTarget(target.satellite, self.data, int(free.qposadr[0]), int(free.dofadr[0]))
+        self.time = 0.0
+        self._command_time = -np.inf
+        self.reset(q0, base_pose0, target)
+
+    def reset(self, q: np.ndarray, base_pose: np.ndarray, target: TumblingTarget | None = None) -> None:
+        """Set the chaser at rest in (q, base_pose) (its base moving with ``momentum``), and the target if
+        given; all checked before anything changes."""
+        q = as_vector("joint positions", q, self.robot.n)
+        if np.any(q < self.robot.lower) or np.any(q > self.robot.upper):
+            raise ValueError(f"joint positions {q.tolist()} outside the joint limits")
+        base_pose = as_pose("base pose", base_pose)
+        zero = np.zeros(self.robot.n)
+        twist = self.robot.base_twist(q, base_pose, zero, self.momentum)
+        data, base, velocity = self.data, self._base_qpos, self._base_qvel
+        data.qpos[self._qpos], data.qvel[self._qvel] = q, 0.0
+        data.qpos[base : base + 3], data.qpos[base + 3 : base + 7] = base_pose[:3], np.roll(base_pose[3:], 1)
+        rotation = pin.Quaternion(base_pose[6], *base_pose[3:6]).toRotationMatrix()
+        data.qvel[velocity : velocity + 3], data.qvel[velocity + 3 : velocity + 6] = (
+            twist[:3],
+            rotation.T @ twist[3:],
+        )
+        if target is not None:
+            pose, at = target.pose(), self.target._qpos
+            data.qpos[at : at + 3], data.qpos[at + 3 : at + 7] = pose[:3], np.roll(pose[3:], 1)
+            rotation = pin.Quaternion(pose[6], *pose[3:6]).toRotationMatrix()
+            at = self.target._qvel
+            data.qvel[at : at + 3] = target.twist()[:3]
+            data.qvel[at + 3 : at + 6] = rotation.T @ target.angular_velocity
+        data.ctrl[:] = 0.0
+        mujoco.mj_forward(self.model, data)
+        self.state = ChaserState(q, base_pose, zero, twist)
+        self._command = zero
+
+    def command(self, joint_rates: np.ndarray) -> None:
+        """Set the joint-rate command (rad/s, robot.joint_names order) from now on."""
+        joint_rates = np.asarray(joint_rates, dtype=float)
+        if joint_rates.shape != (self.robot.n,):
+            raise ValueError(f"expected {self.robot.n} joint rates, got {joint_rates.size}")
+        if not np.all(np.isfinite(joint_rates)):
+            raise ValueError(f"joint rate command contains NaN or Inf: {joint_rates.tolist()}")
+        self._command = joint_rates.copy()
+        self._command_time = self.time
+
+    def step(self, dt: float) -> None:
+        """Advance by ``dt`` seconds in equal MuJoCo steps of at most :attr:`timestep`; each step saturates
+        the held command and stops the joints on their limits as the kinematic plant does."""
+        command = (
+            self._command
+            if self.time - self._command_time <= self.config.command_timeout
+            else np.zeros(self.robot.n)
+        )
+        count = max(1, math.ceil(dt / self.timestep - 1e-9))
+        h = dt / count
+        model, data, robot = self.model, self.data, self.robot
+        model.opt.timestep = h
+        for _ in range(count):
+            rates = plant_joint_rates(
+                data.qpos[self._qpos], command, robot.lower, robot.upper, robot.velocity_limits, h
+            )
+            data.ctrl[:] = rates
+            mujoco.mj_step(model, data)
+        self.time += dt
+        self.state = self._chaser_state()
+
+    def _chaser_state(self) -> ChaserState:
+        data, base, velocity = self.data, self._base_qpos, self._base_qvel
+        w, x, y, z = data.qpos[base + 3 : base + 7] / np.linalg.norm(data.qpos[base + 3 : base + 7])
+        pose = np.array([*data.qpos[base : base + 3], x, y, z, w])
+        rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        twist = np.concatenate(
+            (data.qvel[velocity : velocity + 3], rotation @ data.qvel[velocity + 3 : velocity + 6])
+        )
+        return ChaserState(data.qpos[self._qpos].copy(), pose, data.qvel[self._qvel].copy(), twist)

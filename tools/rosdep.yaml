@@ -26,6 +26,13 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
+python3-mujoco-pip:
+  debian:
+    pip:
+      packages: [mujoco]
+  ubuntu:
+    pip:
+      packages: [mujoco]
 python3-zstandard:
   debian: [python3-zstandard]
   ubuntu: [python3-zstandard]

@@ -181,3 +181,17 @@ def test_saturation_and_position_stops_as_the_kinematic_plant(satellite):
     assert np.max(np.abs(physical.state.q - robot.upper)) < 1e-6  # on the stops
     assert np.max(np.abs(physical.state.q - kinematic.state.q)) < 1e-6
     assert np.max(np.abs(rates[-1])) < 1e-6  # halted there
+
+
+def test_a_diverging_step_is_refused_and_undone(satellite):
+    """MuJoCo resets a diverging state to the model's rest; the plant refuses the step instead."""
+    robot = FreeFloatingRobot.reference("tecsas")
+    plant = MujocoSimulation(robot, tumbling(satellite), START, BASE)
+    plant.step(DT)
+    plant.data.qvel[plant._base_qvel] = 1e11  # beyond MuJoCo's bound on a velocity (1e10)
+    qpos, time = plant.data.qpos.copy(), plant.time
+    with pytest.raises(RuntimeError, match="diverged"):
+        plant.step(DT)
+    assert np.array_equal(plant.data.qpos, qpos) and plant.time == time
+    with pytest.raises(ValueError, match="dt"):
+        plant.step(0.0)

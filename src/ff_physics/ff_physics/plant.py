@@ -33,7 +33,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from ff_kinematics.conventions import as_pose, as_vector
+from ff_kinematics.conventions import as_pose, as_scalar, as_vector
 from ff_kinematics.robot import FreeFloatingRobot
 from ff_kinematics.simulation import ChaserState, PlantConfig, plant_joint_rates
 from ff_kinematics.target import TargetSatellite, TumblingTarget
@@ -108,6 +108,18 @@ def build_model(
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_velocity(kv=gain)
     return spec.compile()
+
+
+_DIVERGENCE = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+
+
+def _divergences(data: mujoco.MjData) -> int:
+    """How many times MuJoCo has found the state diverging (and reset it) in ``data``."""
+    return sum(int(data.warning[warning].number) for warning in _DIVERGENCE)
 
 
 class MujocoTarget:
@@ -236,7 +248,12 @@ class MujocoSimulation:
 
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds in equal MuJoCo steps of at most :attr:`timestep`; each step saturates
-        the held command and stops the joints on their limits as the kinematic plant does."""
+        the held command and stops the joints on their limits as the kinematic plant does.
+
+        Should MuJoCo find the state diverging (it would reset it to the model's rest, silently but for a
+        warning), the state before the call is restored and RuntimeError raised.
+        """
+        dt = as_scalar("dt", dt, positive=True)
         command = (
             self._command
             if self.time - self._command_time <= self.config.command_timeout
@@ -246,12 +263,17 @@ class MujocoSimulation:
         h = dt / count
         model, data, robot = self.model, self.data, self.robot
         model.opt.timestep = h
+        before = data.qpos.copy(), data.qvel.copy(), _divergences(data)
         for _ in range(count):
             rates = plant_joint_rates(
                 data.qpos[self._qpos], command, robot.lower, robot.upper, robot.velocity_limits, h
             )
             data.ctrl[:] = rates
             mujoco.mj_step(model, data)
+        if _divergences(data) != before[2]:
+            data.qpos[:], data.qvel[:] = before[:2]
+            mujoco.mj_forward(model, data)
+            raise RuntimeError(f"the MuJoCo plant diverged within a step of {dt} s; state left as it was")
         self.time += dt
         self.state = self._chaser_state()
 

@@ -5,6 +5,7 @@ Pinocchio model), Pinocchio's centroidal momentum of the chaser's state mapped b
 scipy solve_ivp integration of Euler's equations.
 """
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -195,3 +196,33 @@ def test_a_diverging_step_is_refused_and_undone(satellite):
     assert np.array_equal(plant.data.qpos, qpos) and plant.time == time
     with pytest.raises(ValueError, match="dt"):
         plant.step(0.0)
+
+
+@pytest.mark.parametrize("name", ["tecsas", "tecsas_rw"])
+def test_mujoco_mass_matrix_is_pinocchios(name, satellite):
+    """The generated model is the URDF's: MuJoCo's joint-space inertia of the chaser equals Pinocchio's
+    (CRBA) at a random configuration, its free joint's linear velocity being in world axes."""
+    robot = FreeFloatingRobot.reference(name)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(np.maximum(robot.lower, -3.0), np.minimum(robot.upper, 3.0))
+    base_pose = np.concatenate(
+        [rng.normal(size=3), pin.Quaternion(*rng.normal(size=4)).normalized().coeffs()]
+    )
+    plant = MujocoSimulation(robot, tumbling(satellite), q, base_pose)
+    full = np.zeros((plant.model.nv, plant.model.nv))
+    mujoco.mj_fullM(plant.model, plant.data, full)
+    chaser = np.r_[plant._base_qvel : plant._base_qvel + 6, plant._qvel]
+    mujoco_inertia = full[np.ix_(chaser, chaser)]
+    pinocchio_inertia = pin.crba(
+        robot.model, robot.model.createData(), robot.full_configuration(q, base_pose)
+    )
+    pinocchio_inertia = np.triu(pinocchio_inertia) + np.triu(pinocchio_inertia, 1).T
+    order = np.r_[0:6, np.arange(robot.model.nv)[robot.velocity_columns]]
+    pinocchio_inertia = pinocchio_inertia[np.ix_(order, order)]
+    # MuJoCo's velocity -> Pinocchio's: the base's linear velocity from world into base axes.
+    to_local = np.eye(len(chaser))
+    to_local[:3, :3] = pin.Quaternion(base_pose[6], *base_pose[3:6]).toRotationMatrix().T
+    expected = to_local.T @ pinocchio_inertia @ to_local
+    assert np.max(np.abs(mujoco_inertia - expected)) < 1e-9 * np.max(np.abs(expected))
+    target = plant.model.body(plant.model.joint("target").bodyid[0])
+    assert target.mass[0] == satellite.mass

@@ -184,8 +184,9 @@ def test_saturation_and_position_stops_as_the_kinematic_plant(satellite):
     assert np.max(np.abs(rates[-1])) < 1e-6  # halted there
 
 
-def test_a_diverging_step_is_refused_and_undone(satellite):
+def test_a_diverging_step_is_refused_and_undone(satellite, tmp_path, monkeypatch):
     """MuJoCo resets a diverging state to the model's rest; the plant refuses the step instead."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working directory
     robot = FreeFloatingRobot.reference("tecsas")
     plant = MujocoSimulation(robot, tumbling(satellite), START, BASE)
     plant.step(DT)

@@ -103,9 +103,8 @@ def measure(console, sim, page=None) -> dict:
 
 
 def run() -> list[dict]:
-    from test_console import FoxgloveClient
-
     from browser_helpers import chromium
+    from foxglove_client import FoxgloveClient
     from ros_helpers import NodeProcess
 
     directory = tempfile.TemporaryDirectory(prefix="bench_console_")
@@ -125,7 +124,7 @@ def run() -> list[dict]:
     rows = []
     try:
         url = re.search(r"(http://\S+)", console.wait_for_line(r"ff console: open http://", 30)).group(1)
-        foxglove_port = int(console.wait_for_line(r"Foxglove on ws://", 5).rsplit(":", 1)[1])
+        foxglove_port = int(console.wait_for_line(r"Foxglove .*on ws://", 5).rsplit(":", 1)[1])
         processes[2].wait_for_line("teleop ready", 60)
         rows.append({"case": "no client", **measure(console.process.pid, sim.process.pid)})
         with chromium() as browser:

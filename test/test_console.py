@@ -27,6 +27,7 @@ from browser_helpers import chromium
 from ff_kinematics import FreeFloatingRobot
 from ff_msgs.msg import TeleopStatus
 from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array
+from foxglove_client import FoxgloveClient
 from ros_helpers import NodeProcess, wait_until
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
@@ -109,7 +110,16 @@ def suite():
     # scene_rate 20: the page renders in software; at the default 50 Hz it would load the machine the
     # timing checks run on (the rate itself is measured by bench/bench_console.py)
     console = NodeProcess.ros_node(
-        "ff_console", "console_node", "-p", "port:=0", "-p", "foxglove_port:=0", "-p", "scene_rate:=20.0"
+        "ff_console",
+        "console_node",
+        "-p",
+        "port:=0",
+        "-p",
+        "foxglove_port:=0",
+        "-p",
+        "scene_rate:=20.0",
+        "-p",
+        "foxglove_teleop:=true",  # the Foxglove Teleop test below publishes
     )
     processes.append(console)
     rclpy.init()
@@ -117,7 +127,7 @@ def suite():
     try:
         line = console.wait_for_line(r"ff console: open http://", 30)
         suite.url = re.search(r"(http://\S+)", line).group(1)
-        suite.foxglove_port = int(console.wait_for_line(r"Foxglove on ws://", 5).rsplit(":", 1)[1])
+        suite.foxglove_port = int(console.wait_for_line(r"Foxglove .*on ws://", 5).rsplit(":", 1)[1])
         suite.console = console
         for process, ready in zip(
             processes[:4], ("simulating", "serving J", "teleop ready", "ready"), strict=True
@@ -362,50 +372,6 @@ def test_malformed_messages_are_rejected_with_a_reason(page):
     assert replies["open"]
     assert len(replies["replies"]) == 7, replies
     assert "not JSON" in replies["replies"][0] and "above the console's limit" in replies["replies"][4]
-
-
-class FoxgloveClient:
-    """A Foxglove WebSocket protocol client (spec: foxglove/ws-protocol docs/spec.md) over `websockets`.
-
-    foxglove-sdk servers speak it as subprotocol ``foxglove.sdk.v1``, the same protocol as
-    ``foxglove.websocket.v1`` under a new name (Foxglove; Lichtblick since lichtblick-suite/lichtblick#819)."""
-
-    def __init__(self, port: int):
-        from websockets.sync.client import connect
-
-        self.socket = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=10)
-        self.channels: dict[str, dict] = {}
-        self.statuses: list[dict] = []
-        self.data: list[tuple[int, bytes]] = []
-
-    def receive(self, until, timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
-        while not until():
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise AssertionError(f"Foxglove client: timed out after {timeout} s waiting for {what}")
-            try:
-                frame = self.socket.recv(timeout=remaining)
-            except TimeoutError:
-                continue
-            if isinstance(frame, bytes):
-                assert frame[0] == 0x01  # message data: subscription id, receive time, payload
-                self.data.append((int.from_bytes(frame[1:5], "little"), frame[13:]))
-                continue
-            message = json.loads(frame)
-            if message["op"] == "advertise":
-                self.channels.update({c["topic"]: c for c in message["channels"]})
-            elif message["op"] == "status":
-                self.statuses.append(message)
-
-    def send_json(self, message: dict) -> None:
-        self.socket.send(json.dumps(message))
-
-    def publish(self, channel_id: int, payload: bytes) -> None:
-        self.socket.send(b"\x01" + channel_id.to_bytes(4, "little") + payload)
-
-    def close(self) -> None:
-        self.socket.close()
 
 
 def test_foxglove_client_decodes_a_joint_state_equal_to_rclpys(suite):

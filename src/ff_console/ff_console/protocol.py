@@ -4,7 +4,9 @@ Client messages are JSON objects of at most :data:`MAX_MESSAGE_BYTES` with a ``t
 fields of that type; numbers must be finite and within the configured speeds. A message that breaks a
 rule raises :class:`Rejected` with the reason, which the server sends back (``{"type": "rejected",
 "reason": ...}``) and otherwise ignores: nothing in a message is evaluated, looked up by name or passed
-on unchecked. Rates are limited per connection by :class:`RateLimit` (token buckets).
+on unchecked. Rates are limited per connection by :class:`RateLimit` (token buckets), and motion by
+:class:`MotionControl`: one client at a time, across the page's and Foxglove's, within the console's
+rate across all of them.
 
 >>> limits = Limits(max_linear_speed=0.1, max_angular_speed=0.1)
 >>> parse('{"type": "twist", "linear": [0.02, 0, 0], "angular": [0, 0, 0], "frame": "ee"}', limits)
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -129,7 +132,10 @@ def _vector(message: dict, name: str) -> tuple[float, float, float]:
         or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
     ):
         raise Rejected(f"twist: {name} must be a list of 3 numbers")
-    vector = tuple(float(v) for v in value)
+    try:
+        vector = tuple(float(v) for v in value)
+    except OverflowError:  # an integer beyond a double (10**400): JSON integers have no bound
+        raise Rejected(f"twist: {name} holds an integer too large for a number (a double)") from None
     if not all(math.isfinite(v) for v in vector):
         raise Rejected(f"twist: {name} must be finite")
     return vector
@@ -173,3 +179,49 @@ class RateLimit:
             self.tokens -= 1.0
             return True
         return False
+
+
+class MotionControl:
+    """Which client commands motion, one at a time across the page's WebSockets and Foxglove's clients,
+    and the console's twist rate across all of them (thread-safe: both servers call it from their
+    threads). A client keeps control until ``hold`` s after its last twist; another one's twist is
+    :class:`Rejected` meanwhile, saying who holds it.
+
+    >>> now = [0.0]
+    >>> control = MotionControl(hold=1.0, rate=100.0, burst=20, clock=lambda: now[0])
+    >>> control.take("page 1"); now[0] = 0.5; control.take("page 1")
+    >>> now[0] = 1.6; control.take("Foxglove client 2")  # page 1's last twist was 1.1 s ago
+    >>> now[0] = 1.7; control.take("page 1")
+    Traceback (most recent call last):
+    ...
+    ff_console.protocol.Rejected: twist: another console (Foxglove client 2) is commanding the arm; \
+a console takes over 1 s after its last twist
+    """
+
+    def __init__(self, hold: float, rate: float, burst: int, clock=time.monotonic):
+        self.hold, self.rate, self.clock = hold, rate, clock
+        self.bucket = RateLimit(rate, burst, clock)
+        self.holder: str | None = None
+        self.last = -math.inf
+        self._lock = threading.Lock()
+
+    def take(self, client: str) -> None:
+        """Let ``client``'s twist through (it then holds control), or :class:`Rejected` with the reason."""
+        with self._lock:
+            now = self.clock()
+            if self.holder not in (None, client) and now - self.last < self.hold:
+                raise Rejected(
+                    f"twist: another console ({self.holder}) is commanding the arm; a console takes over "
+                    f"{self.hold:g} s after its last twist"
+                )
+            if not self.bucket.allow():
+                raise Rejected(
+                    f"twist: more than the console's {self.rate:g} twists/s across all its clients"
+                )
+            self.holder, self.last = client, now
+
+    def release(self, client: str) -> None:
+        """``client`` is gone: another may take control at once."""
+        with self._lock:
+            if self.holder == client:
+                self.holder = None

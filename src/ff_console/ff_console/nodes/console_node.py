@@ -32,9 +32,9 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
-from ff_console.protocol import CancelPlan, Limits, Pause, Plan, ResetToPlan, SetMode, Twist
+from ff_console.protocol import CancelPlan, Limits, MotionControl, Pause, Plan, ResetToPlan, SetMode, Twist
 from ff_console.scene import SceneModel
-from ff_console.server import ConsoleServer
+from ff_console.server import CONTROL_HOLD, LOOPBACK_HOSTS, TWIST_BURST, TWIST_RATE, ConsoleServer
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_kinematics.frames import LinkTree
 from ff_kinematics.nodes.common import REGIONS_QOS, REGIONS_TOPIC
@@ -48,7 +48,6 @@ from ff_msgs.msg import TeleopStatus
 from ff_msgs.srv import ResetSimulation, SetTeleopMode
 from ff_msgs_py.convert import array_to_twist, joint_state_to_arrays, pose_to_array, twist_to_array
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 STATUS_NAMES = {
     value: name
     for name, value in vars(TeleopStatus).items()
@@ -63,12 +62,24 @@ class ConsoleSettings(NodeSettings):
         8080, "HTTP/WebSocket port of the page (0: any free port)", minimum=0, maximum=65535
     )
     expose: bool = parameter(False, "allow a non-loopback host; the page then needs the token")
+    host_names: str = parameter(
+        "",
+        "comma-separated names or addresses the page is also reached by (the Host header of every request "
+        "must name the console: its bound address, every loopback name on loopback, or one of these); "
+        "ff console --expose NAME,...",
+    )
     token: str = parameter("", "token the page must present (?token=); generated when exposed without one")
     foxglove: bool = parameter(True, "run the Foxglove WebSocket server")
     foxglove_host: str = parameter(
         "127.0.0.1", "Foxglove server address (loopback only: its protocol has no authentication)"
     )
     foxglove_port: int = parameter(8765, "Foxglove server port (0: any free port)", minimum=0, maximum=65535)
+    foxglove_teleop: bool = parameter(
+        False,
+        "let Foxglove clients command the arm (the Teleop panel). Off: Foxglove is view-only, because its "
+        "server checks no Origin, so any web page open in a browser on this machine could connect and "
+        "publish twists",
+    )
     ee_frame: str = parameter(default_of(RobotSource, "ee_frame"), "tool frame of /robot_description")
     scene_rate: float = parameter(
         50.0, "largest rate of scene updates sent to the page", unit="Hz", minimum=1.0, maximum=200.0
@@ -152,6 +163,8 @@ class ConsoleNode(Node):
         self.create_timer(0.1, self.flush_scene)
 
         self.limits = Limits(params["max_linear_speed"], params["max_angular_speed"])
+        # One commanding client at a time, and one twist rate, across the page and Foxglove
+        self.motion = MotionControl(CONTROL_HOLD, TWIST_RATE, TWIST_BURST)
         self.server = ConsoleServer(
             web_root(),
             params["host"],
@@ -160,6 +173,8 @@ class ConsoleNode(Node):
             self.on_command,
             token,
             {"scene": params["scene_rate"], "status": params["status_rate"]},
+            host_names=[name for name in params["host_names"].split(",") if name.strip()],
+            motion=self.motion,
         )
         try:
             self.server.start()
@@ -178,14 +193,18 @@ class ConsoleNode(Node):
                     params["foxglove_port"],
                     self.limits,
                     f"{teleop}/twist_cmds",
+                    self.motion if params["foxglove_teleop"] else None,
                 )
             except (OSError, RuntimeError) as error:
                 self.server.stop()
                 raise ValueError(f"cannot start the Foxglove server: {error}") from None
         host = f"[{params['host']}]" if ":" in params["host"] else params["host"]
         self.url = f"http://{host}:{self.server.port}/" + (f"?token={token}" if token else "")
+        access = "clients may command the arm" if params["foxglove_teleop"] else "view-only"
         foxglove = (
-            f", Foxglove on ws://{params['foxglove_host']}:{self.foxglove.port}" if self.foxglove else ""
+            f", Foxglove ({access}) on ws://{params['foxglove_host']}:{self.foxglove.port}"
+            if self.foxglove
+            else ""
         )
         self.get_logger().info(f"console at {self.url}{foxglove}")
         print(f"ff console: open {self.url}", flush=True)
@@ -193,12 +212,12 @@ class ConsoleNode(Node):
     @staticmethod
     def check_exposure(params: dict) -> str:
         """The token the page needs ("" on loopback without one); ValueError for an unsafe host."""
-        if params["host"] not in LOOPBACK and not params["expose"]:
+        if params["host"] not in LOOPBACK_HOSTS and not params["expose"]:
             raise ValueError(
                 f"host {params['host']!r} is not loopback: the console drives the arm, so serving it to the "
                 "network needs expose:=true (ff console --expose), and it then takes a token"
             )
-        if params["foxglove"] and params["foxglove_host"] not in LOOPBACK:
+        if params["foxglove"] and params["foxglove_host"] not in LOOPBACK_HOSTS:
             raise ValueError(
                 f"foxglove_host {params['foxglove_host']!r}: the Foxglove protocol has no authentication, so "
                 "its server stays on loopback; reach it from another host through an SSH tunnel"

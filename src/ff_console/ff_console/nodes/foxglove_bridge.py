@@ -8,12 +8,20 @@ no deserialization) while a client subscribes to its channel; latched topics (tr
 kept subscribed and their last message is sent again when a client subscribes, as a late ROS
 subscriber would get it.
 
-Client publishing: a client may advertise geometry_msgs Twist or TwistStamped (``cdr`` or ``json``) on
-``/cmd_vel`` (the Teleop panel's default), ``/ff_teleop/twist_cmds_unstamped`` or
-``/ff_teleop/twist_cmds``; each message is validated (size, rate, finite, within the console's speeds)
-and published on ``/ff_teleop/twist_cmds`` stamped on arrival, in ``world`` unless a TwistStamped names
-``ee``. Anything else is refused with a status message saying why. Set the Teleop panel's publish rate
-to 20 Hz or more: ff_teleop treats a command older than 0.1 s as stale.
+Client publishing, only with ``foxglove_teleop:=true`` (else the server does not offer it: Foxglove is
+view-only). foxglove-sdk's server lets the application see neither the ``Host`` nor the ``Origin`` of a
+connection, and browsers let any page open a WebSocket to 127.0.0.1 (WebSockets are not subject to
+CORS), so any web page the operator opens while the console runs could connect and publish; loopback
+binding keeps other machines out, not other pages. Enabled, a client may advertise geometry_msgs Twist
+or TwistStamped (``cdr`` or ``json``) on ``/cmd_vel`` (the Teleop panel's default),
+``/ff_teleop/twist_cmds_unstamped`` or ``/ff_teleop/twist_cmds``; each message is validated (size,
+finite, within the console's speeds), rate-limited per client across all its channels
+(:data:`CLIENT_RATE`) and by the console's :class:`ff_console.protocol.MotionControl` (one commanding
+client at a time across the page and Foxglove, and one twist rate across all of them), and published on
+``/ff_teleop/twist_cmds`` stamped on arrival, in ``world`` unless a TwistStamped names ``ee``. Anything
+else is refused with a status message saying why (the SDK's statuses go to every client: it has no
+per-client status). Set the Teleop panel's publish rate to 20 Hz or more: ff_teleop treats a command
+older than 0.1 s as stale.
 """
 
 from __future__ import annotations
@@ -33,12 +41,15 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from ff_bag.messages import message_class
 from ff_bag.schema import message_definition
-from ff_console.protocol import MAX_MESSAGE_BYTES, RateLimit
+from ff_console.protocol import MAX_MESSAGE_BYTES, MotionControl, RateLimit
 
 DISCOVERY_PERIOD = 1.0
 """s between two looks at the ROS graph for new topics."""
 CLIENT_RATE, CLIENT_BURST = 100.0, 20
-"""Client messages per second per client channel."""
+"""Client messages per second per client, across all its channels."""
+STATUS_RATE, STATUS_BURST = 10.0, 10
+"""Refusal statuses per second (each goes to every client: a flood of refused messages must not become
+a flood of statuses); the others are logged (throttled) only."""
 TWIST_TOPICS = ("/cmd_vel", "/ff_teleop/twist_cmds_unstamped", "/ff_teleop/twist_cmds")
 TWIST_SCHEMAS = {
     "geometry_msgs/msg/Twist": Twist,
@@ -51,9 +62,10 @@ TWIST_SCHEMAS = {
 class FoxgloveBridge:
     """Channels for the graph of ``node`` and client twists onto ``twist_topic``; runs its server at once."""
 
-    def __init__(self, node, host: str, port: int, limits, twist_topic: str):
+    def __init__(self, node, host: str, port: int, limits, twist_topic: str, motion: MotionControl | None):
         self.node = node
         self.limits = limits
+        self.motion = motion  # None: view-only
         self.world_frame = node.params["world_frame"]
         self.twist_pub = node.create_publisher(TwistStamped, twist_topic, 10)
         self.channels: dict[str, Channel] = {}
@@ -62,15 +74,17 @@ class FoxgloveBridge:
         self.latched: dict[str, bytes] = {}
         self.subscribers: dict[str, set[int]] = {}
         self.subscriptions: dict[str, object] = {}
-        self.client_channels: dict[tuple[int, int], tuple[type, str, RateLimit]] = {}
+        self.client_channels: dict[tuple[int, int], tuple[type, str]] = {}
+        self.client_rates: dict[int, RateLimit] = {}
         self.lock = threading.Lock()
+        self.statuses = RateLimit(STATUS_RATE, STATUS_BURST)
         self.pending: queue.SimpleQueue = queue.SimpleQueue()
         self.wake = node.create_guard_condition(self.run_pending)
         self.server = foxglove.start_server(
             name="ff",
             host=host,
             port=port,
-            capabilities=[Capability.ClientPublish],
+            capabilities=[Capability.ClientPublish] if motion is not None else [],
             supported_encodings=["cdr", "json"],
             server_listener=self,
         )
@@ -160,7 +174,9 @@ class FoxgloveBridge:
     def on_client_advertise(self, client, channel) -> None:
         message_type = TWIST_SCHEMAS.get(channel.schema_name)
         reason = None
-        if channel.topic not in TWIST_TOPICS:
+        if self.motion is None:
+            reason = "Foxglove clients are view-only here (console parameter foxglove_teleop:=false)"
+        elif channel.topic not in TWIST_TOPICS:
             reason = (
                 f"topic {channel.topic!r} is not one the suite takes from clients ({', '.join(TWIST_TOPICS)})"
             )
@@ -173,27 +189,32 @@ class FoxgloveBridge:
         if reason:
             self.refuse(reason)
             return
-        self.client_channels[(client.id, channel.id)] = (
-            message_type,
-            channel.encoding,
-            RateLimit(CLIENT_RATE, CLIENT_BURST),
-        )
+        with self.lock:
+            self.client_channels[(client.id, channel.id)] = (message_type, channel.encoding)
+            self.client_rates.setdefault(client.id, RateLimit(CLIENT_RATE, CLIENT_BURST))
 
     def on_client_unadvertise(self, client, client_channel_id: int) -> None:
-        self.client_channels.pop((client.id, client_channel_id), None)
+        with self.lock:
+            self.client_channels.pop((client.id, client_channel_id), None)
+            if not any(owner == client.id for owner, _ in self.client_channels):
+                self.client_rates.pop(client.id, None)  # its last channel (also when it disconnects)
+                self.motion.release(f"Foxglove client {client.id}")
 
     def on_message_data(self, client, client_channel_id: int, data: bytes) -> None:
-        advertised = self.client_channels.get((client.id, client_channel_id))
-        if advertised is None:
+        with self.lock:
+            advertised = self.client_channels.get((client.id, client_channel_id))
+            bucket = self.client_rates.get(client.id)
+        if advertised is None or bucket is None:
             return  # refused at advertisement; the client was told why
-        message_type, encoding, bucket = advertised
+        message_type, encoding = advertised
         try:
             if len(data) > MAX_MESSAGE_BYTES:
                 raise ValueError(f"message of {len(data)} bytes is longer than {MAX_MESSAGE_BYTES}")
             if not bucket.allow():
-                raise ValueError(f"more than {CLIENT_RATE:g} messages/s on one channel")
+                raise ValueError(f"more than {CLIENT_RATE:g} messages/s from one client (all its channels)")
             twist, frame = self.decode(message_type, encoding, data)
-        except ValueError as error:
+            self.motion.take(f"Foxglove client {client.id}")
+        except ValueError as error:  # Rejected is one
             self.refuse(f"twist refused: {error}")
             return
         message = TwistStamped(twist=twist)
@@ -230,7 +251,10 @@ class FoxgloveBridge:
 
     def refuse(self, reason: str) -> None:
         self.node.reject(f"Foxglove client: {reason}")
-        self.server.publish_status(reason, StatusLevel.Warning)
+        with self.lock:
+            allowed = self.statuses.allow()
+        if allowed:
+            self.server.publish_status(reason, StatusLevel.Warning)
 
 
 def json_twist(data: bytes, message_type: type):
@@ -259,7 +283,10 @@ def json_twist(data: bytes, message_type: type):
             component = vector.get(axis, 0.0)
             if isinstance(component, bool) or not isinstance(component, int | float):
                 raise ValueError(f"{part}.{axis} must be a number")
-            setattr(getattr(twist, part), axis, float(component))
+            try:
+                setattr(getattr(twist, part), axis, float(component))
+            except OverflowError:  # a JSON integer beyond a double (10**400)
+                raise ValueError(f"{part}.{axis} is an integer too large for a number (a double)") from None
     if message_type is TwistStamped:
         stamped = TwistStamped(twist=twist)
         stamped.header.frame_id = frame

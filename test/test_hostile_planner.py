@@ -13,6 +13,7 @@ import math
 import signal
 import time
 
+import numpy as np
 import pytest
 import rclpy
 from action_msgs.msg import GoalStatus
@@ -26,8 +27,8 @@ from ff_msgs.srv import OptimizeInitialConfiguration
 from ff_planner.nodes.planner_node import _SCALAR_FIELDS as _SCALARS  # every field the node maps
 from ff_planner.nodes.planner_node import _VECTOR_FIELDS, problem_and_settings
 from ff_planner.optimize import MAX_REQUEST_STEPS, METHODS, OptimizerSettings
-from ff_planner.problem import FIGURE_4_SETS, PlanningProblem
-from hostile import generated, tree_rss
+from ff_planner.problem import FIGURE_4_SETS, TARGET_INERTIA_BOUNDS, PlanningProblem
+from hostile import generated, one_line_refusal, tree_rss
 from ros_helpers import NodeProcess, spin_until
 
 SERVICE = "/ff_planner/optimize_initial_configuration"
@@ -52,6 +53,15 @@ ISSUE_CASES = [
     {"method": "Nelder-Mead", "max_iterations": 2**32 - 1},
     {"method": "COBYQA", "max_iterations": 2**32 - 1},
     {"max_iterations": 2**32 - 1},
+    # issue 23: answered wrongly rather than refused before
+    {"target_inertia": [1e300, 0, 0, 0, 1e300, 0, 0, 0, 1e300]},  # success, 2 deg "arc_cap"
+    {
+        "target_inertia": [1e300, 0, 0, 0, 2e300, 0, 0, 0, 2.5e300],
+        "initial_angular_velocity": [0.01, 0.02, 0.07],
+    },
+    {"initial_angular_velocity": [1e-300, 0.0, 0.0]},  # a target at rest before
+    {"spin_rate": [0.05], "initial_angular_velocity": [0.0, 0.0, 0.07]},  # spin_rate ignored before
+    {"spin_axis": [1e308, 1e308, 1e308]},  # normalised to (0, 0, 0) before
 ]
 
 # Every vector field the node maps, with its size for the reference robot (joint limits: one per joint).
@@ -72,11 +82,33 @@ def _refused_value(name: str, value: float) -> bool:
 
 
 @st.composite
+def bad_inertias(draw) -> list[float]:
+    """A diagonal target inertia that breaks a rule by construction: a moment outside
+    TARGET_INERTIA_BOUNDS, a moment <= 0, or I3 > I1 + I2."""
+    low, high = TARGET_INERTIA_BOUNDS
+    rule = draw(st.sampled_from(["too large", "too small", "not positive", "triangle"]))
+    moments = [draw(st.floats(10.0, 1000.0)) for _ in range(3)]
+    if rule == "too large":
+        moments = [m * high * draw(st.sampled_from([10.0, 1e10, 1e100, 1e200, 1e290])) for m in moments]
+    elif rule == "too small":
+        moments = [m * low * draw(st.sampled_from([1e-9, 1e-100, 1e-300])) for m in moments]
+    elif rule == "not positive":
+        moments[draw(st.integers(0, 2))] = draw(st.sampled_from([0.0, -1.0, -1e300]))
+    else:
+        moments[2] = (moments[0] + moments[1]) * draw(st.sampled_from([1.01, 2.0, 1e6]))
+    return [moments[0], 0.0, 0.0, 0.0, moments[1], 0.0, 0.0, 0.0, moments[2]]
+
+
+@st.composite
 def hostile_fields(draw) -> dict:
     """One request made hostile in one field (the rest as a cheap good request): a non-finite, huge,
     tiny or negative scalar, a vector of the wrong size or with a non-finite entry, a wrong method, bad
     guesses."""
-    kind = draw(st.sampled_from(["scalar", "vector_size", "vector_value", "method", "guesses", "samples"]))
+    kind = draw(
+        st.sampled_from(["scalar", "vector_size", "vector_value", "method", "guesses", "samples", "inertia"])
+    )
+    if kind == "inertia":
+        return {"target_inertia": draw(bad_inertias())}
     if kind == "scalar":
         name = draw(st.sampled_from(_SCALARS))
         value = draw(st.sampled_from(_HOSTILE_FLOATS).filter(lambda v: _refused_value(name, v)))
@@ -291,3 +323,192 @@ def test_a_slow_tumble_is_refused_before_its_motion_is_integrated(rate):
     with pytest.raises(ValueError, match="at most 50000"):
         PlanningProblem(dt=0.5, initial_angular_velocity=(rate, 0.0, rate))
     assert time.perf_counter() - began < 0.5
+
+
+# ------------------------------------------------- issue 23: answers that must be true, or refusals
+@generated(quick=60, exhaustive=2000)
+@given(
+    moments=st.lists(
+        st.one_of(st.floats(1e-300, 1e300), st.floats(1e-7, 1e10), st.sampled_from([0.0, -1.0])),
+        min_size=3,
+        max_size=3,
+    )
+)
+def test_a_target_inertia_is_accepted_only_within_the_bounds_and_rules(moments):
+    """Diagonal inertias (their moments known without a solver): accepted iff every moment lies within
+    TARGET_INERTIA_BOUNDS and each is at most the sum of the other two."""
+    low, high = TARGET_INERTIA_BOUNDS
+    a, b, c = moments
+    valid = all(low <= m <= high for m in moments) and all(
+        x <= y + z + 1e-9 * max(moments) for x, y, z in ((a, b, c), (b, c, a), (c, a, b))
+    )
+    inertia = (a, 0.0, 0.0, 0.0, b, 0.0, 0.0, 0.0, c)
+    for velocity in (None, (0.01, 0.02, 0.07)):
+        try:
+            PlanningProblem(
+                dt=0.5, target_inertia=inertia, initial_angular_velocity=velocity, max_arc_deg=5.0
+            )
+        except ValueError as error:
+            assert not valid or "at most 50000" in str(error), (moments, error)
+            continue
+        assert valid, f"{moments} accepted"
+
+
+def euler_arc_time(inertia: np.ndarray, omega0: np.ndarray, arc: float) -> float:
+    """The time (s) a torque-free body starting at body rate omega0 takes to turn through ``arc`` rad
+    (the integral of |w| dt), from Euler's equations I w' = (I w) x w integrated here by scipy (RK45,
+    tight tolerances), independently of ff_kinematics' Lie-group integrator."""
+    from scipy.integrate import solve_ivp
+
+    inverse = np.linalg.inv(inertia)
+
+    def rates(_, y):
+        w = y[:3]
+        return [*(inverse @ np.cross(inertia @ w, w)), float(np.linalg.norm(w))]
+
+    reached = lambda _, y: y[3] - arc  # noqa: E731
+    reached.terminal = True
+    solution = solve_ivp(rates, (0.0, 1e5), [*omega0, 0.0], events=reached, rtol=1e-10, atol=1e-12)
+    return float(solution.t_events[0][0])
+
+
+@pytest.mark.parametrize(
+    "moments,omega",
+    [((1200.0, 1500.0, 2000.0), (0.02, 0.05, 0.07)), ((800.0, 800.0, 1500.0), (0.05, 0.0, 0.05))],
+    ids=["asymmetric", "axisymmetric"],
+)
+def test_a_tumbles_arc_cap_time_matches_an_independent_euler_integration(moments, omega):
+    from ff_planner.cost import TargetMotion
+
+    problem = PlanningProblem(
+        dt=0.05,
+        target_inertia=tuple(np.diag(moments).ravel()),
+        initial_angular_velocity=omega,
+        max_arc_deg=90.0,
+    )
+    expected = euler_arc_time(np.diag(moments), np.array(omega), math.radians(90.0))
+    motion = TargetMotion.of(problem)
+    # the turned angle is linear between steps of 0.05 s: |w| changes by < 1e-3 of itself per step here
+    assert motion.duration == pytest.approx(expected, rel=1e-3)
+    assert math.degrees(motion.turned[-1]) >= 90.0
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"max_arc_deg": 10.0},
+        {"max_arc_deg": 10.0, "initial_angular_velocity": (0.01, 0.02, 0.07)},
+        {"max_arc_deg": 3.0, "spin_rate": 0.0},
+        {
+            "max_arc_deg": 2.0,
+            "target_inertia": (1200.0, 0, 0, 0, 1500.0, 0, 0, 0, 2000.0),
+            "initial_angular_velocity": (0.0, 0.05, 0.05),
+        },
+    ],
+    ids=["spin", "tumble", "rest", "tilted tumble"],
+)
+def test_a_stop_reason_never_contradicts_the_arc(fields):
+    """arc_cap exactly when the arc reached max_arc_deg; any other reason with an arc below it."""
+    from ff_planner.cost import StopReason, TrackingCost
+
+    problem = PlanningProblem(dt=0.25, **fields)
+    cost = TrackingCost(problem)
+    for q0 in (FEASIBLE, *FIGURE_4_SETS[:2]):
+        result = cost.evaluate(q0)
+        cap = problem.max_arc_deg
+        assert result.arc_deg <= cap * (1 + 1e-9)
+        if result.stop_reason is StopReason.ARC_CAP:
+            assert result.arc_deg == pytest.approx(cap, rel=1e-9), result
+        else:
+            assert result.arc_deg < cap * (1 + 1e-9), result
+
+
+@pytest.mark.parametrize("velocity", [(1e-300, 0.0, 0.0), (0.0, 5e-324, 0.0), (1e-200, 1e-200, 0.0)])
+def test_a_vanishing_angular_velocity_is_a_tumble_too_slow_not_a_target_at_rest(velocity):
+    """Its magnitude (math.hypot: no underflow to 0) makes it a tumble, which the steps bound refuses;
+    before, w*w underflowed and the target silently stood still."""
+    with pytest.raises(ValueError, match="at most 50000"):
+        PlanningProblem(dt=0.5, initial_angular_velocity=velocity)
+
+
+def test_spin_rate_and_an_angular_velocity_together_are_refused():
+    with pytest.raises(ValueError, match="contradict"):
+        PlanningProblem(dt=0.5, spin_rate=0.05, initial_angular_velocity=(0.0, 0.0, 0.07))
+    request = OptimizeInitialConfiguration.Request(
+        spin_rate=[0.07], initial_angular_velocity=[0.0, 0.0, 0.07]
+    )
+    with pytest.raises(ValueError, match="give one of them"):
+        problem_and_settings(request, _BASE_PROBLEM, OptimizerSettings())
+    # a tumble replacing a tumble takes its own magnitude (the old rate was derived, not given)
+    tumble = _BASE_PROBLEM.replace(initial_angular_velocity=(0.0, 0.0, 0.07))
+    assert tumble.replace(initial_angular_velocity=(0.0, 0.03, 0.04)).spin_rate == pytest.approx(0.05)
+
+
+@generated(quick=60, exhaustive=2000)
+@given(
+    axis=st.lists(
+        st.one_of(st.floats(), st.sampled_from([1e308, -1e308, 1e-300, 0.0])), min_size=3, max_size=3
+    )
+)
+def test_an_envelope_axis_is_a_unit_vector_along_the_given_one_or_refused(axis):
+    """Accepted, the axis is of norm 1 and along the given direction (compared after scaling by the
+    largest component, which cannot overflow); refused with a reason otherwise (1e308 each: before,
+    the direction (0, 0, 0))."""
+    from ff_planner.envelope import Curve
+
+    try:
+        curve = Curve("tumble", tuple(axis))
+    except ValueError as error:
+        assert "axis" in str(error)
+        return
+    given_axis = np.array(axis) / np.abs(axis).max()
+    direction = given_axis / math.sqrt(float(given_axis @ given_axis))
+    assert np.linalg.norm(curve.axis) == pytest.approx(1.0, abs=1e-12)
+    assert np.array(curve.axis) == pytest.approx(direction, abs=1e-12)
+
+
+ENVELOPE = ("envelope", "--spin-rates", "4", "--no-progress", "--cache", "")
+
+
+def ff_envelope_in_process(*arguments: str, timeout: float = 300.0) -> tuple[int, str, float]:
+    """Exit code, output and the seconds ``ff envelope`` itself took (imports done first, in a process of
+    its own: the Dask client's threads stay out of this one)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, time; import ff_bringup.cli as cli; import ff_planner.envelope, distributed; "
+        "began = time.monotonic(); code = cli.main(sys.argv[1:]); "
+        "print(f'took {time.monotonic() - began:.3f}', file=sys.stderr); sys.exit(code)"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", script, *arguments], capture_output=True, text=True, timeout=timeout
+    )
+    lines = run.stderr.strip().splitlines()
+    took = float(lines.pop().split()[1])
+    return run.returncode, run.stdout + "\n".join(lines), took
+
+
+@pytest.mark.parametrize(
+    "arguments,reason,bound",
+    [
+        (("--workers", "1000000"), "--workers must be 1 to", 1.0),
+        (("--tumble", "1e308,1e308,1e308"), "norm within a double", 5.0),
+        (("--tumble", "0,0,0"), "not all zero", 5.0),
+        (("--scheduler", "tcp://127.0.0.1:1"), "cannot reach the scheduler", 10.0 + 10.0),
+        (("--scheduler", "no-port"), "cannot reach the scheduler", 10.0 + 10.0),
+    ],
+    ids=["workers", "tumble 1e308", "tumble 0", "scheduler port 1", "scheduler malformed"],
+)
+def test_the_envelope_refuses_what_it_cannot_answer_within_a_stated_time(tmp_path, arguments, reason, bound):
+    """Exit 2 with one line, within ``bound`` s of the command's own time (SCHEDULER_TIMEOUT = 10 s to
+    connect, plus the slack of a loaded 2-core machine). Before: no answer within 60 s for the workers
+    and the scheduler, and 360 deg for the 1e308 tumble."""
+    from ff_planner.envelope import SCHEDULER_TIMEOUT
+
+    assert SCHEDULER_TIMEOUT == 10.0
+    code, output, took = ff_envelope_in_process(*ENVELOPE, "--json", str(tmp_path / "e.json"), *arguments)
+    line = one_line_refusal(code, output)
+    assert line.startswith("ff envelope: ") and reason in line, output
+    assert took < bound, f"{took:.1f} s"
+    assert not (tmp_path / "e.json").exists()

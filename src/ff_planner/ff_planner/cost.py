@@ -174,6 +174,12 @@ class TargetMotion:
             if k < steps:
                 target.step(dt)
         turned = np.array(turned)
+        if uniform_rate is None and not turned[-1] >= cap:  # never an arc_cap short of the cap
+            raise ValueError(
+                f"the target's tumble turned {math.degrees(turned[-1]):.3g} deg, not the arc cap "
+                f"{problem.max_arc_deg:g} deg, in the {steps} steps its angular momentum bounds: its inertia "
+                "or angular velocity is beyond what the planner integrates"
+            )
         time = dt * np.arange(turned.size)
         if uniform_rate is None:  # where the turned angle, linear between steps, reaches the cap
             duration = float(np.interp(cap, turned, time))

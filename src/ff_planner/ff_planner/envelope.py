@@ -71,9 +71,16 @@ class Curve:
         if self.kind not in KINDS:
             raise ValueError(f"curve kind must be one of {KINDS}, got {self.kind!r}")
         axis = np.asarray(self.axis, dtype=float)
-        if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
-            raise ValueError(f"{self.kind} axis must be 3 finite numbers, not all zero, got {self.axis!r}")
-        object.__setattr__(self, "axis", tuple((axis / np.linalg.norm(axis)).tolist()))
+        with np.errstate(over="ignore"):  # an overflow is refused below, not warned about
+            norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else math.nan
+        if not (
+            np.isfinite(axis).all() and 1e-9 <= norm < math.inf
+        ):  # inf: 1e308 each, (0, 0, 0) once divided
+            raise ValueError(
+                f"{self.kind} axis must be 3 finite numbers, not all zero, of a norm within a double, got "
+                f"{self.axis!r}"
+            )
+        object.__setattr__(self, "axis", tuple((axis / norm).tolist()))
 
     @property
     def label(self) -> str:
@@ -196,15 +203,24 @@ class LocalEngine:
         self._planner.close()
 
 
+SCHEDULER_TIMEOUT = 10.0
+"""s to connect to a Dask scheduler before the sweep is refused (an unreachable one otherwise held the
+command for distributed's own retries)."""
+
+
 class DaskEngine:
     """A Dask distributed cluster: ``address`` of its scheduler (``tcp://HOST:PORT``), or a
     ``distributed.Client``/``LocalCluster`` address. Workers need ff installed (the same versions)."""
 
-    def __init__(self, address: str, timeout: float = 60.0):
+    def __init__(self, address: str, timeout: float = SCHEDULER_TIMEOUT, workers_timeout: float = 60.0):
         from distributed import Client
 
         self._client = Client(address, timeout=timeout)
-        self._client.wait_for_workers(1, timeout=timeout)
+        try:
+            self._client.wait_for_workers(1, timeout=workers_timeout)
+        except TimeoutError:
+            self._client.close()
+            raise TimeoutError(f"the scheduler has no workers after {workers_timeout:g} s") from None
         self.address = address
         self.workers = sum(w["nthreads"] for w in self._client.scheduler_info()["workers"].values())
         self.description = f"Dask scheduler {address}, {self.workers} worker threads at the start"

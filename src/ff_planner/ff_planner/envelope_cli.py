@@ -13,11 +13,22 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import pathlib
 import sys
 import time
 
 DEFAULT_CACHE = pathlib.Path.home() / ".cache" / "ff" / "envelope"
+MAX_WORKERS = 64
+"""Most local worker processes (``--workers``) on any machine (planner_node's ``workers`` has the same
+bound), and at most :data:`WORKERS_PER_CORE` per core: each is a Python process of about 150 MB, and more
+than the cores only share them."""
+WORKERS_PER_CORE = 4
+
+
+def max_workers() -> int:
+    """The largest ``--workers`` on this machine: 4 per core this process may use, at most 64."""
+    return min(MAX_WORKERS, WORKERS_PER_CORE * len(os.sched_getaffinity(0)))
 
 
 def _vector(text: str, size: int, name: str) -> tuple[float, ...]:
@@ -178,19 +189,24 @@ def table(envelope: dict) -> str:
 
 
 def run(args) -> int:
+    if args.workers is not None and not 1 <= args.workers <= max_workers():  # before any import or start
+        print(
+            f"ff envelope: --workers must be 1 to {max_workers()} ({WORKERS_PER_CORE} per core, at most "
+            f"{MAX_WORKERS}), got {args.workers}",
+            file=sys.stderr,
+        )
+        return 2
     from ff_planner.envelope import DaskEngine, LocalEngine, ResultCache, run_sweep, write_csv, write_png
 
     try:
         base, settings, points = build(args)
-        if args.workers is not None and args.workers < 1:
-            raise ValueError("--workers must be >= 1")
     except (ValueError, OSError) as error:
         print(f"ff envelope: {error}", file=sys.stderr)
         return 2
     began = time.perf_counter()
     try:
         engine = DaskEngine(args.scheduler) if args.scheduler else LocalEngine(args.workers)
-    except (OSError, TimeoutError) as error:
+    except (OSError, TimeoutError, ValueError) as error:  # ValueError: a malformed address
         print(f"ff envelope: cannot reach the scheduler {args.scheduler}: {error}", file=sys.stderr)
         return 2
     try:

@@ -26,7 +26,7 @@ import pinocchio as pin
 from ff_kinematics import REFERENCE_ROBOTS, FreeFloatingRobot, TargetSatellite, TumblingTarget
 from ff_kinematics.conventions import MAX_POSITION, QUATERNION_TOLERANCE, pose_to_se3, se3_to_pose
 from ff_kinematics.lie import TABLEAUS
-from ff_kinematics.parameters import check_fields, parameter, parameter_fields
+from ff_kinematics.parameters import check_fields, default_of, parameter, parameter_fields
 from ff_kinematics.target import MAX_ANGULAR_RATE
 from ff_teleop import INVERSES, ResolverConfig
 
@@ -42,6 +42,12 @@ they are only five diverse initial guesses."""
 
 FIGURE_4_ARCS_DEG = (246.0, 233.0, 90.0, 138.0, 104.0)
 """The arcs the paper reports for them (deg), for comparison tables only."""
+
+TARGET_INERTIA_BOUNDS = (1e-6, 1e9)
+"""kg m²: the range of the target's principal moments the planner answers for (the ISS's are about
+1e8 kg m²). Beyond it the target's angular momentum overflows a double (1e300 on the diagonal made the
+tumble's bound infinite, a 2° arc reported as reaching the 360° cap); the motion itself depends only on
+the moments' ratios, so a target of other units is scaled into the range."""
 
 MAX_TRACKING_STEPS = 50_000
 """The most steps one tracking simulation may take (``duration / dt``): 1 to 2.5 ms each on this 2-core
@@ -83,12 +89,36 @@ def _tuple(name: str, value, size: int) -> tuple[float, ...]:
 
 def _unit(name: str, value, size: int) -> tuple[float, ...]:
     vector = np.asarray(_tuple(name, value, size))
-    norm = float(np.linalg.norm(vector))
+    with np.errstate(over="ignore"):  # an overflow is refused below, not warned about
+        norm = float(np.linalg.norm(vector))
+    if not math.isfinite(norm):  # e.g. (1e308, 1e308, 1e308): its direction would become (0, 0, 0)
+        raise ValueError(
+            f"{name} {vector.tolist()} has a norm beyond a double; give a direction of moderate size"
+        )
     if size == 4 and abs(norm - 1.0) > QUATERNION_TOLERANCE:
         raise ValueError(f"{name} quaternion (x, y, z, w) = {vector.tolist()} has norm {norm:.9g}, not 1")
     if norm < 1e-9:
         raise ValueError(f"{name} must not be zero")
     return tuple((vector / norm).tolist())
+
+
+def check_target_inertia(inertia: np.ndarray) -> None:
+    """ValueError unless the target's principal moments lie within :data:`TARGET_INERTIA_BOUNDS` (the
+    rigid-body rules, positive definite and the triangle inequality, are TargetSatellite's).
+
+    >>> check_target_inertia(np.diag([1e300, 1e300, 1e300]))
+    Traceback (most recent call last):
+    ...
+    ValueError: target inertia has principal moments up to 1e+300 kg m²; the planner answers for 1e-06 to 1e+09 kg m²
+    """
+    moments = np.linalg.eigvalsh(inertia)
+    low, high = TARGET_INERTIA_BOUNDS
+    if not (low <= moments[0] and moments[-1] <= high):
+        extreme = moments[-1] if moments[-1] > high else moments[0]
+        raise ValueError(
+            f"target inertia has principal moments {'up' if extreme > high else 'down'} to {extreme:.3g} kg m²; "
+            f"the planner answers for {low:g} to {high:g} kg m²"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -269,10 +299,19 @@ class PlanningProblem:
                 self.satellite  # noqa: B018 (the rigid-body check of TargetSatellite)
             except ValueError as error:
                 raise ValueError(f"target_inertia: {error}") from None
+        check_target_inertia(self.satellite.inertia)
         if self.initial_angular_velocity is not None:
             velocity = _tuple("initial_angular_velocity", self.initial_angular_velocity, 3)
             setattr_(self, "initial_angular_velocity", velocity)
-            setattr_(self, "spin_rate", math.sqrt(sum(w * w for w in velocity)))
+            magnitude = math.hypot(*velocity)  # no underflow: 1e-300 stays a (too slow) tumble, not rest
+            default_rate = default_of(PlanningProblem, "spin_rate")
+            if self.spin_rate != default_rate and abs(self.spin_rate - magnitude) > 1e-9 * magnitude:
+                raise ValueError(
+                    f"spin_rate {self.spin_rate:g} rad/s and initial_angular_velocity {list(velocity)} (of "
+                    f"magnitude {magnitude:g} rad/s) contradict each other: the angular velocity sets the "
+                    "rate; give one of them"
+                )
+            setattr_(self, "spin_rate", magnitude)
         if self.relative_orientation is None:
             setattr_(self, "relative_orientation", tuple(self.satellite.grasp_pose[3:].tolist()))
         setattr_(self, "relative_orientation", _unit("relative_orientation", self.relative_orientation, 4))
@@ -314,7 +353,10 @@ class PlanningProblem:
             TumblingTarget.uniform_spin(self.satellite, self.target_pose(), self.spin_rate, self.spin_axis)
 
     def replace(self, **changes) -> PlanningProblem:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again). A new initial_angular_velocity sets the
+        spin rate (the old one was its predecessor's magnitude, not given)."""
+        if changes.get("initial_angular_velocity") is not None and "spin_rate" not in changes:
+            changes["spin_rate"] = default_of(PlanningProblem, "spin_rate")
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------------ derived quantities

@@ -198,7 +198,8 @@ class FoxgloveBridge:
             self.client_channels.pop((client.id, client_channel_id), None)
             if not any(owner == client.id for owner, _ in self.client_channels):
                 self.client_rates.pop(client.id, None)  # its last channel (also when it disconnects)
-                self.motion.release(f"Foxglove client {client.id}")
+                if self.motion is not None:
+                    self.motion.release(f"Foxglove client {client.id}")
 
     def on_message_data(self, client, client_channel_id: int, data: bytes) -> None:
         with self.lock:

@@ -88,6 +88,10 @@ def build_request(args, request):
         if value is not None:
             setattr(request, name, [float(value)])
     if args.tumble is not None:
+        if args.spin_rate is not None:
+            raise ValueError(
+                "--spin-rate and --tumble contradict each other: the tumble's magnitude is its rate"
+            )
         request.initial_angular_velocity = [float(v) * DEG for v in args.tumble]
     if args.docking_position is not None:
         request.docking_position = [float(v) for v in args.docking_position]

@@ -116,6 +116,11 @@ def problem_and_settings(request, base_problem: PlanningProblem, base_settings: 
         value = _optional_vector(request, name, 1)
         if value is not None:
             changes[name] = value[0]
+    if "spin_rate" in changes and "initial_angular_velocity" in changes:
+        raise ValueError(
+            "spin_rate and initial_angular_velocity both given: the angular velocity sets the rate (its "
+            "magnitude); give one of them"
+        )
     problem = base_problem.replace(**changes)
     if len(request.initial_guesses) > joints * MAX_GUESSES:  # before anything is built from them
         raise ValueError(

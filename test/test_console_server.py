@@ -341,7 +341,13 @@ def test_fifty_foxglove_channels_publish_within_one_clients_rate(consoles):
         flood = [m for m in consoles["twists"] if m.twist.angular.z == 0.01]
         stamps = sorted(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in flood)
         assert len(flood) >= CLIENT_BURST  # the burst went through: the count is of a live limit
-        assert len(flood) <= CLIENT_BURST + CLIENT_RATE * (stamps[-1] - stamps[0]) + 1, (len(flood), stamps)
+        # stamps are taken just after the limit lets a twist through: 0.1 s of slack for a thread
+        # preempted between the two on this loaded machine (before: 910 in 1.04 s)
+        jitter = 0.1
+        assert len(flood) <= CLIENT_BURST + CLIENT_RATE * (stamps[-1] - stamps[0] + jitter) + 1, (
+            len(flood),
+            stamps,
+        )
         assert len(flood) <= CLIENT_BURST + CLIENT_RATE * (time.monotonic() - began) + 1
         assert len(flood) < 1000
     finally:

@@ -324,14 +324,16 @@ def marked(state, client, channel: int, value: float, timeout: float = 20.0, enc
 def test_fifty_foxglove_channels_publish_within_one_clients_rate(consoles):
     """The issue's attack: 50 /cmd_vel channels of one client, 20 twists each at once (1,000). Over any
     interval the console publishes at most the burst and the rate times its length, whatever the
-    channels (counted on this process's subscriber, stamps of the console's clock)."""
-    from ff_console.nodes.foxglove_bridge import CLIENT_BURST, CLIENT_RATE
+    channels (counted on this process's subscriber, stamps of the console's clock); channels beyond
+    MAX_CLIENT_CHANNELS are refused at their advertisement."""
+    from ff_console.nodes.foxglove_bridge import CLIENT_BURST, CLIENT_RATE, MAX_CLIENT_CHANNELS
     from foxglove_client import FoxgloveClient
 
     client = FoxgloveClient(consoles["teleop_foxglove"])
     try:
         advertise(client, range(1, 51))
         assert "clientPublish" in client.server_info["capabilities"]
+        marked(consoles, client, 1, 0.015)  # the path to this process's subscriber is up (discovery)
         payload = twist_bytes(0.01)
         began = time.monotonic()
         for _ in range(20):
@@ -340,7 +342,7 @@ def test_fifty_foxglove_channels_publish_within_one_clients_rate(consoles):
         marked(consoles, client, 1, 0.02)
         flood = [m for m in consoles["twists"] if m.twist.angular.z == 0.01]
         stamps = sorted(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in flood)
-        assert len(flood) >= CLIENT_BURST  # the burst went through: the count is of a live limit
+        assert flood  # the limit let some through: the count is of a live path (the markers took tokens)
         # stamps are taken just after the limit lets a twist through: 0.1 s of slack for a thread
         # preempted between the two on this loaded machine (before: 910 in 1.04 s)
         jitter = 0.1
@@ -350,6 +352,13 @@ def test_fifty_foxglove_channels_publish_within_one_clients_rate(consoles):
         )
         assert len(flood) <= CLIENT_BURST + CLIENT_RATE * (time.monotonic() - began) + 1
         assert len(flood) < 1000
+        client.receive(
+            lambda: any(
+                f"at most {MAX_CLIENT_CHANNELS} twist channels" in m["message"] for m in client.statuses
+            ),
+            10,
+            f"the refusal of channel {MAX_CLIENT_CHANNELS + 1}",
+        )
     finally:
         client.close()
 

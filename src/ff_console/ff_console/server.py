@@ -52,6 +52,8 @@ MAX_PATH_BYTES = 2048
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 """Addresses that serve only this machine; binding one of them, the page may be reached by any of them."""
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+"""Addresses that bind every interface; the page is then reached by this machine's host name (or the
+names given)."""
 # Kinds of state the page gets; the latest of each is kept. "Event" kinds are sent to every client as
 # they come and the last one again to a client that connects later; "stream" kinds at most at their rate.
 EVENT_KINDS = ("hello", "regions", "plan_progress", "plan_result")
@@ -217,7 +219,7 @@ class ConsoleServer:
                     http.HTTPStatus.BAD_REQUEST, f"header {name} given more than once\n".encode()
                 )
         host = request.headers.get("Host", "")
-        if _authority(host) not in {(name, self.port) for name in self.hosts}:
+        if not self._names_this_console(host):
             return _response(
                 http.HTTPStatus.MISDIRECTED_REQUEST,
                 f"Host {host[:100]!r} is not this console (it answers to {', '.join(self.hosts)} on port "
@@ -230,10 +232,14 @@ class ConsoleServer:
             )
         return None
 
+    def _names_this_console(self, authority: str) -> bool:
+        """Whether ``host[:port]`` is one of the allowed hosts with the console's port."""
+        return _authority(authority) in {(name, self.port) for name in self.hosts}
+
     def _own_origin(self, origin: str) -> bool:
         """Whether ``origin`` is exactly ``http://<allowed host>[:<port>]`` (not https, no path)."""
         scheme, _, authority = origin.partition("://")
-        return scheme == "http" and _authority(authority) in {(name, self.port) for name in self.hosts}
+        return scheme == "http" and self._names_this_console(authority)
 
     def _check_token(self, query: dict) -> Response | None:
         if self.token and not hmac.compare_digest(query.get("token", [""])[0].encode(), self.token.encode()):
@@ -349,5 +355,11 @@ def _authority(text: str) -> tuple[str, int] | None:
 
 
 def _response(status: http.HTTPStatus, body: bytes) -> Response:
-    headers = Headers([("Content-Type", "text/plain; charset=utf-8"), ("Content-Length", str(len(body)))])
+    headers = Headers(
+        [
+            ("Content-Type", "text/plain; charset=utf-8"),
+            ("X-Content-Type-Options", "nosniff"),  # refusals may quote the request's headers
+            ("Content-Length", str(len(body))),
+        ]
+    )
     return Response(status.value, status.phrase, headers, body)

@@ -47,6 +47,8 @@ DISCOVERY_PERIOD = 1.0
 """s between two looks at the ROS graph for new topics."""
 CLIENT_RATE, CLIENT_BURST = 100.0, 20
 """Client messages per second per client, across all its channels."""
+MAX_CLIENT_CHANNELS = 16
+"""Twist channels one client may advertise (a Teleop panel advertises one)."""
 STATUS_RATE, STATUS_BURST = 10.0, 10
 """Refusal statuses per second (each goes to every client: a flood of refused messages must not become
 a flood of statuses); the others are logged (throttled) only."""
@@ -74,8 +76,8 @@ class FoxgloveBridge:
         self.latched: dict[str, bytes] = {}
         self.subscribers: dict[str, set[int]] = {}
         self.subscriptions: dict[str, object] = {}
-        self.client_channels: dict[tuple[int, int], tuple[type, str]] = {}
-        self.client_rates: dict[int, RateLimit] = {}
+        # per client: its rate limit (all its channels) and its twist channels (id: type, encoding)
+        self.clients: dict[int, tuple[RateLimit, dict[int, tuple[type, str]]]] = {}
         self.lock = threading.Lock()
         self.statuses = RateLimit(STATUS_RATE, STATUS_BURST)
         self.pending: queue.SimpleQueue = queue.SimpleQueue()
@@ -186,26 +188,33 @@ class FoxgloveBridge:
             )
         elif channel.encoding not in ("cdr", "json"):
             reason = f"{channel.topic}: encoding {channel.encoding!r} is not cdr or json"
+        with self.lock:
+            _, channels = self.clients.setdefault(client.id, (RateLimit(CLIENT_RATE, CLIENT_BURST), {}))
+            if not reason and len(channels) >= MAX_CLIENT_CHANNELS:
+                reason = (
+                    f"{channel.topic}: a client may advertise at most {MAX_CLIENT_CHANNELS} twist channels"
+                )
+            if not reason:
+                channels[channel.id] = (message_type, channel.encoding)
+            elif not channels:
+                del self.clients[client.id]
         if reason:
             self.refuse(reason)
-            return
-        with self.lock:
-            self.client_channels[(client.id, channel.id)] = (message_type, channel.encoding)
-            self.client_rates.setdefault(client.id, RateLimit(CLIENT_RATE, CLIENT_BURST))
 
     def on_client_unadvertise(self, client, client_channel_id: int) -> None:
         with self.lock:
-            self.client_channels.pop((client.id, client_channel_id), None)
-            if not any(owner == client.id for owner, _ in self.client_channels):
-                self.client_rates.pop(client.id, None)  # its last channel (also when it disconnects)
-                if self.motion is not None:
-                    self.motion.release(f"Foxglove client {client.id}")
+            _, channels = self.clients.get(client.id, (None, {}))
+            channels.pop(client_channel_id, None)
+            if channels or client.id not in self.clients:
+                return
+            del self.clients[client.id]  # its last channel (also when it disconnects)
+        self.motion.release(f"Foxglove client {client.id}")
 
     def on_message_data(self, client, client_channel_id: int, data: bytes) -> None:
         with self.lock:
-            advertised = self.client_channels.get((client.id, client_channel_id))
-            bucket = self.client_rates.get(client.id)
-        if advertised is None or bucket is None:
+            bucket, channels = self.clients.get(client.id, (None, {}))
+            advertised = channels.get(client_channel_id)
+        if advertised is None:
             return  # refused at advertisement; the client was told why
         message_type, encoding = advertised
         try:

@@ -18,11 +18,14 @@ import urllib.error
 import urllib.request
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from websockets.exceptions import ConnectionClosedError, InvalidStatus
 from websockets.sync.client import connect
 
 from ff_console.protocol import Limits, Twist
 from ff_console.server import TWIST_BURST, ConsoleServer
+from hostile import generated
 from ros_helpers import NodeProcess, wait_until
 
 TWIST = json.dumps({"type": "twist", "linear": [0.01, 0, 0], "angular": [0, 0, 0], "frame": "world"})
@@ -234,6 +237,56 @@ def test_oversized_paths_get_a_4xx(server, no_traceback, path):
     assert status in (404, 414) and len(body) < 500
     with urllib.request.urlopen(url(server, "/")) as response:  # still serving
         assert response.status == 200
+
+
+_NAMES = [
+    "127.0.0.1",
+    "localhost",
+    "[::1]",
+    "LocalHost",
+    "evil.example",
+    "127.0.0.1.evil.example",
+    "[::2]",
+    "",
+]
+_PRINTABLE = st.characters(min_codepoint=0x21, max_codepoint=0x7E)
+
+
+@st.composite
+def authorities(draw, port: int) -> str:
+    """A Host-like value: one of the console's names or another, with its port, another or none; or any
+    printable text."""
+    if draw(st.booleans()):
+        return draw(st.text(_PRINTABLE, min_size=1, max_size=40))
+    name = draw(st.sampled_from(_NAMES))
+    suffix = draw(st.sampled_from([f":{port}", f":{port + 1}", ":80", "", ":", f":{port}x"]))
+    return name + suffix
+
+
+@generated(quick=30, exhaustive=1000)
+@given(data=st.data())
+def test_generated_hosts_and_origins_are_served_only_when_they_name_the_console(server, data):
+    """The oracle, written here: Host (any case) is one of the console's three loopback names with its
+    port, and the Origin, if any, is ``http://`` and such a Host."""
+    allowed = {f"{name}:{server.port}" for name in ("127.0.0.1", "localhost", "[::1]")}
+    host = data.draw(authorities(server.port), "host")
+    origin = data.draw(
+        st.one_of(
+            st.none(),
+            st.builds(
+                lambda scheme, authority: scheme + authority,
+                st.sampled_from(["http://", "https://", "ws://", ""]),
+                authorities(server.port),
+            ),
+        ),
+        "origin",
+    )
+    headers = [("Host", host)] + ([("Origin", origin)] if origin is not None else [])
+    status, _ = raw_request(server.port, "/", headers)
+    own = host.lower() in allowed and (
+        origin is None or (origin.startswith("http://") and origin[7:].lower() in allowed)
+    )
+    assert status == (200 if own else 421 if host.lower() not in allowed else 403), (host, origin, status)
 
 
 def test_a_number_beyond_a_double_is_rejected_and_the_connection_kept(server, no_traceback):

@@ -16,7 +16,9 @@ HERE = pathlib.Path(__file__).resolve().parent
 
 
 def main() -> int:
+    # test_console_server.py: the console's network face (issue 23), generated Host/Origin pairs included
     tests = sorted(str(path) for path in HERE.parent.glob("test_hostile_*.py"))
+    tests.append(str(HERE.parent / "test_console_server.py"))
     suite = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", *tests], env={**os.environ, "FF_HOSTILE": "exhaustive"}
     )

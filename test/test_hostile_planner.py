@@ -512,3 +512,24 @@ def test_the_envelope_refuses_what_it_cannot_answer_within_a_stated_time(tmp_pat
     assert line.startswith("ff envelope: ") and reason in line, output
     assert took < bound, f"{took:.1f} s"
     assert not (tmp_path / "e.json").exists()
+
+
+def test_ff_optimize_refuses_a_spin_rate_with_a_tumble():
+    """`ff optimize --spin-rate R --tumble WX WY WZ`: the tumble's magnitude is its rate (before, the
+    node silently ignored --spin-rate)."""
+    import argparse
+
+    from ff_planner.nodes import optimize_cli
+
+    subparsers = argparse.ArgumentParser().add_subparsers()
+    optimize_cli.register(subparsers)
+    parser = subparsers.choices["optimize"]
+    args = parser.parse_args(["--spin-rate", "3", "--tumble", "0", "0", "4"])
+    with pytest.raises(ValueError, match="contradict"):
+        optimize_cli.build_request(args, OptimizeInitialConfiguration.Request())
+    request = optimize_cli.build_request(
+        parser.parse_args(["--tumble", "0", "0", "4"]), OptimizeInitialConfiguration.Request()
+    )
+    assert list(request.spin_rate) == [] and request.initial_angular_velocity[2] == pytest.approx(
+        math.radians(4)
+    )

@@ -215,3 +215,84 @@ def test_the_next_deadline_is_the_earliest_timeout_to_expire():
     assert c.next_deadline(0.3) == pytest.approx(0.33)
     assert np.any(c.step(0.3299).joint_rates) and not np.any(c.step(0.3301).joint_rates)
     assert c.next_deadline(0.3301) == pytest.approx(0.4)  # the state's again
+
+
+# The tool on the docking frame, pointing into the target (as in test_teleop_node).
+TOOL_IN_TARGET = SATELLITE.docking_placement * pin.SE3(pin.exp3(np.array([math.pi, 0.0, 0.0])), np.zeros(3))
+
+
+def spinning_target(spin_deg_s: float = 4.0):
+    """(pose at t, twist): a target whose docking frame is on the tool at Q, spinning about its own z
+    axis through its origin at ``spin_deg_s`` — propagated here in closed form, not by the library."""
+    start = pin.XYZQUATToSE3(ROBOT.ee_pose(Q, BASE)) * TOOL_IN_TARGET.inverse()
+    spin = start.rotation @ np.array([0.0, 0.0, math.radians(spin_deg_s)])  # world axes
+
+    def pose(t: float) -> pin.SE3:
+        return pin.SE3(pin.exp3(spin * t) @ start.rotation, start.translation)
+
+    return pose, np.concatenate((np.zeros(3), spin))
+
+
+def test_tracking_with_no_command_ever_follows_the_moving_target():
+    """Issue 20: a silent link in tracking mode holds the docking point — the on-board loop with a zero
+    relative twist, not a halt. No command is ever given; the chaser is integrated by the library's
+    momentum-conserving integrator from the controller's rates, the target propagated in closed form;
+    the tool stays on the target's docking frame as it moves 14 cm in 5 s."""
+    from ff_kinematics.integrator import integrate
+
+    pose, twist = spinning_target()
+    c = controller()
+    q, base, dt, errors = Q.copy(), BASE.copy(), 0.01, []
+    for k in range(501):
+        t = k * dt
+        c.update_joint_positions(q, t)
+        c.update_base_pose(base, t)
+        c.update_target(pin.SE3ToXYZQUAT(pose(t)), twist)
+        if k == 0:
+            c.set_mode(Mode.TRACK)
+        result = c.step(t)
+        assert result.status is Status.NO_WARNING, result.text
+        assert result.text.startswith("no operator correction") and "no command received" in result.text
+        docking = (pose(t) * TOOL_IN_TARGET).translation
+        errors.append(np.linalg.norm(pin.XYZQUATToSE3(ROBOT.ee_pose(q, base)).translation - docking))
+        q, base = integrate(ROBOT, q, base, result.joint_rates, dt)
+    travelled = np.linalg.norm(
+        (pose(5.0) * TOOL_IN_TARGET).translation - (pose(0.0) * TOOL_IN_TARGET).translation
+    )
+    assert travelled > 0.1  # a halted arm would be 10 cm off
+    assert max(errors) < 2e-3, f"max distance to the docking point {max(errors):.4f} m"
+
+
+def test_jog_with_no_command_ever_halts():
+    c = controller()
+    c.update_joint_positions(Q, 0.0)
+    c.update_base_pose(BASE, 0.0)
+    result = c.step(0.01)
+    assert result.status is Status.COMMAND_STALE and result.detail == "no command received"
+    assert not np.any(result.joint_rates)
+
+
+@pytest.mark.parametrize(
+    ("arrival", "sent", "reason"),
+    [(9.99, 6.0, "command stamped 4.000 s ago"), (9.5, None, "no command for 0.500 s")],
+)
+def test_tracking_drops_a_stale_command_it_never_moves_the_arm(arrival, sent, reason):
+    """A command stale by its stamp (resent after a partition) or by its arrival, in tracking mode: the
+    rates are those of a twin controller that never had a command — the correction is dropped, not
+    applied, and the tool goes on tracking."""
+    pose, twist = spinning_target()
+    commanded, silent = controller(), controller()
+    for c in (commanded, silent):
+        c.update_target(pin.SE3ToXYZQUAT(pose(0.0)), twist)
+        c.update_joint_positions(Q, 10.0)
+        c.update_base_pose(BASE, 10.0)
+        c.set_mode(Mode.TRACK)
+    commanded.update_command([0.05, 0.0, 0.0, 0.0, 0.0, 0.05], "world", arrival, sent)
+    result, expected = commanded.step(10.0), silent.step(10.0)
+    assert result.status is Status.NO_WARNING and reason in result.text
+    np.testing.assert_array_equal(result.joint_rates, expected.joint_rates)
+    assert np.abs(expected.joint_rates).max() > 1e-3  # tracking the spinning target, not at rest
+    with pytest.raises(ValueError, match="NaN"):  # a malformed command halts, in tracking too
+        commanded.update_command([0.0, 0.0, math.nan, 0.0, 0.0, 0.0], "world", 10.0)
+    result = commanded.step(10.0)
+    assert result.status is Status.INVALID_COMMAND and not np.any(result.joint_rates)

@@ -9,10 +9,13 @@ status by one safety precedence, most severe first:
    state is unknown (``COMMAND_STALE``, the detail says which);
 3. the last command invalid (NaN/Inf, unknown frame) → zero rates; it never reaches a joint
    (``INVALID_COMMAND``);
-4. the last command older than ``incoming_command_timeout`` by its arrival or by the time it was sent
-   (its stamp on the sender's clock plus ``command_clock_offset``: a twist resent by DDS after a partition,
-   or queued while a process was frozen, arrives now but is old; :mod:`ff_teleop.command_age`) → the last
-   rates ramp linearly to zero over ``stop_time``, from when it went stale (``COMMAND_STALE``);
+4. no command, or the last one older than ``incoming_command_timeout`` by its arrival or by the time it
+   was sent (its stamp on the sender's clock plus ``command_clock_offset``: a twist resent by DDS after a
+   partition, or queued while a process was frozen, arrives now but is old; :mod:`ff_teleop.command_age`)
+   → in jog mode the last rates ramp linearly to zero over ``stop_time``, from when it went stale
+   (``COMMAND_STALE``); in tracking mode the command is dropped and the operator's correction is zero: the
+   on-board loop goes on holding the docking point while the states are fresh (a silent link holds the
+   docking point, it does not halt; the status is no warning, its text says there is no correction);
 5. otherwise the resolver's rates: jog mode resolves the operator's twist (world or end-effector axes);
    tracking mode runs :meth:`Controller.tracking_step`, the closed loop (13) on a frame fixed to the
    target (the end-effector's pose relative to the target when tracking began, moved by the operator).
@@ -62,6 +65,8 @@ class Mode(enum.IntEnum):
 
 
 MODES = {"jog": Mode.JOG, "track": Mode.TRACK}
+NO_CORRECTION = "no operator correction, the tool held on the target's frame"
+"""How a tracking status's detail starts while no fresh command corrects the reference (not a warning)."""
 COMMAND_FRAMES = ("world", "ee")
 
 
@@ -280,17 +285,22 @@ class Controller:
             config.incoming_command_timeout,
             config.command_clock_offset,
         )
-        if age.reason:
+        if age.reason and self.mode is not Mode.TRACK:
             return self._coasting(now, age)
         self._stale_since = None
         q, base_pose, twist = self._q, self._base_pose, self._twist
-        if self._frame == "ee":
+        if age.reason:  # tracking: a stale command is dropped, never applied; no correction
+            twist = ZERO_TWIST
+        elif self._frame == "ee":
             twist = rotate_twist(twist, self.robot.ee_pose(q, base_pose)[3:])
         if self.mode is Mode.TRACK:
             if self._target_pose is None or self._target_twist is None:
                 reason = self._target_problem or "target_pose / target_twist missing"
                 return self._halted(resolver.at_rest(Status.COMMAND_STALE, reason))
-            return self.tracking_step(q, base_pose, self._target_pose, self._target_twist, twist, dt)
+            result = self.tracking_step(q, base_pose, self._target_pose, self._target_twist, twist, dt)
+            if age.reason:
+                result.detail = "; ".join(filter(None, (f"{NO_CORRECTION} ({age.reason})", result.detail)))
+            return result
         if self._target_problem:  # the distance barrier needs the target: do not jog without it
             return self._halted(resolver.at_rest(Status.COMMAND_STALE, self._target_problem))
         return resolver.resolve(q, base_pose, twist, self._target_pose)

@@ -257,3 +257,43 @@ def test_a_pose_received_while_the_node_stalled_still_pairs_with_its_waiting_joi
         stalled.destroy_node()
     expected = ROBOT.generalized_jacobian(q, pose, point=np.array([0.0, 0.0, 0.05]))
     np.testing.assert_allclose(msg_to_jacobian(received[0]), expected, atol=1e-12)
+
+
+def test_a_node_behind_its_inputs_still_pairs_every_joint_state_it_takes(bench):
+    """ff_sim's 100 Hz state into a kinematics_node frozen 0.2 s in every 0.5 s (SIGSTOP/SIGCONT: what a
+    loaded machine does to it, most of all while the other nodes start): each reader then drops its oldest
+    samples, but no joint state the node takes lacks its base pose — "joint_states ignored" is logged only
+    for a pose that never came (the test above), not for a node that fell behind. (Equal reader depths
+    and one sample per reader and wait, as before: 9 to 13 of these warnings in 20 s.)"""
+    import signal
+
+    node, *_ = bench
+    answers: list[Jacobian] = []
+    node.create_subscription(Jacobian, "/frozen" + JACOBIAN_TOPIC, answers.append, 10)
+    names = ("-r", "__ns:=/frozen")
+    sim = NodeProcess.ros_node("ff_kinematics", "sim_node", *names)
+    kinematics = NodeProcess.ros_node(
+        "ff_kinematics",
+        "kinematics_node",
+        *names,
+        "-p",
+        "singular_regions:=false",
+        "-p",
+        "log_throttle_period:=0.0",
+    )
+    try:
+        sim.wait_for_line("simulating")
+        kinematics.wait_for_line("serving J\\*")
+        spin_until(node, lambda: len(answers) > 10, timeout=30, what="J* of the simulated state")
+        for _ in range(30):
+            kinematics.process.send_signal(signal.SIGSTOP)
+            time.sleep(0.2)  # the stall (the fault itself, not a synchronisation)
+            kinematics.process.send_signal(signal.SIGCONT)
+            time.sleep(0.3)
+        served = len(answers)
+        spin_until(node, lambda: len(answers) > served + 10, timeout=30, what="J* after the stalls")
+    finally:
+        assert kinematics.stop() == 0, "".join(kinematics.lines)
+        assert sim.stop() == 0, "".join(sim.lines)
+    ignored = [line for line in kinematics.lines if "joint_states ignored" in line]
+    assert ignored == [], ignored

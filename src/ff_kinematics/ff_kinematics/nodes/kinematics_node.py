@@ -76,6 +76,16 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+JOINT_STATES_DEPTH = 10
+"""Queue of the joint_states reader: a node behind (a loaded machine, its start-up) takes the newest ones."""
+BASE_POSE_DEPTH = 3 * JOINT_STATES_DEPTH
+"""Queue of the base_pose reader, deeper than the joint_states one. Each reader drops its oldest sample when
+full, and the two are drained at different moments: with equal depths a node behind by more than 10 samples
+(measured at load 13: every second or so, most of all while the other nodes start) took a joint state whose
+pose, published just before it, had been dropped, and logged it as unpaired. A joint state still queued is
+one of the newest 10; its pose is then among the newest 30 (ten more states' worth of margin)."""
+
+
 class StampPairing:
     """Joint states paired with the base pose of the same stamp, whichever arrives first.
 
@@ -90,7 +100,7 @@ class StampPairing:
     (None, ['q at 8'])
     """
 
-    def __init__(self, timeout: float, history: int = 20):
+    def __init__(self, timeout: float, history: int = BASE_POSE_DEPTH + JOINT_STATES_DEPTH):
         self.timeout = timeout
         self._poses: collections.OrderedDict[int, object] = collections.OrderedDict()
         self._waiting: collections.deque[tuple[int, float, object]] = collections.deque(maxlen=history)
@@ -107,6 +117,9 @@ class StampPairing:
                 (entry for entry in self._waiting if entry[0] != stamp), maxlen=self._history
             )
         return paired
+
+    def has_pose(self, stamp: int) -> bool:
+        return stamp in self._poses
 
     def add_state(self, stamp: int, state, now: float):
         """The pose of ``stamp`` if known, else None (the state then waits for it)."""
@@ -152,9 +165,13 @@ class KinematicsNode(Node):
         self.reject = ReasonLog(self.get_logger().warning, settings.log_throttle_period)
         self.jacobian_pub = self.create_publisher(Jacobian, "~/generalized_jacobian", 10)
         self.manipulability_pub = self.create_publisher(Float64, "~/manipulability", 10)
-        self.base_pose_sub = self.create_subscription(PoseStamped, "base_pose", self.on_base_pose, 10)
+        self.base_pose_sub = self.create_subscription(
+            PoseStamped, "base_pose", self.on_base_pose, BASE_POSE_DEPTH
+        )
         # Serialized: an oversized joint state is refused by its length before rclpy builds it.
-        self.create_subscription(JointState, "joint_states", self.on_joint_state, 10, raw=True)
+        self.create_subscription(
+            JointState, "joint_states", self.on_joint_state, JOINT_STATES_DEPTH, raw=True
+        )
         self.tf = TfPublisher(self, self.robot, source.urdf(), target.urdf(), settings.world_frame)
         self.create_subscription(PoseStamped, "target_pose", self.on_target_pose, 10)
         self.regions_pub = self.create_publisher(MarkerArray, "~/singular_regions", REGIONS_QOS)
@@ -219,7 +236,10 @@ class KinematicsNode(Node):
         except ValueError as error:
             self.reject(f"joint_states rejected: {error}")
             return
-        base_pose = self.pairing.add_state(stamp_ns(message.header.stamp), (q, message.header), self.now())
+        stamp = stamp_ns(message.header.stamp)
+        if not self.pairing.has_pose(stamp):  # its pose, published before it, may be queued still
+            self.take_received_poses()
+        base_pose = self.pairing.add_state(stamp, (q, message.header), self.now())
         if base_pose is not None:
             self.publish_jacobian(q, base_pose, message.header)
         self.report_expired()
@@ -237,7 +257,9 @@ class KinematicsNode(Node):
 
     def take_received_poses(self) -> None:
         """Pair the base poses already received but not yet handed to a callback: after a stall (a loaded
-        machine) the executor may run this timer before the subscription that holds the awaited pose."""
+        machine) the executor may run this timer, or the joint state's callback, before the subscription
+        that holds the awaited pose; the executor takes one sample per reader and wait, so the pose reader
+        would stay as far behind as a stall left it."""
         handle, received = self.base_pose_sub.handle, []
         with handle:
             while (taken := handle.take_message(PoseStamped, False)) is not None:

@@ -52,9 +52,11 @@ demo: build
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m ff_bringup.teleop_demo --bag-root bags \
 	  $(if $(URDF),--urdf "$(URDF)") --ee-frame "$(EE_FRAME)"
 
+# `make console URDF=path/to/robot.urdf EE_FRAME=tool0` as for make demo.
 console: build
 	@echo "console: http://127.0.0.1:8080/   (Foxglove/Lichtblick: ws://127.0.0.1:8765)"
-	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && ff launch install/ff_console/share/ff_console/launch/console_demo.yaml
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && ff launch install/ff_console/share/ff_console/launch/console_demo.yaml \
+	  $(if $(URDF),urdf_path:="$(abspath $(URDF))") ee_frame:="$(EE_FRAME)"
 
 # Operator and robot on two hosts (network namespaces, nftables): needs root, as CI has. Writes docs/faults.md.
 faults: build

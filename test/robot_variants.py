@@ -3,7 +3,9 @@
 - ``renamed``: the root link is ``base``, the tool frame ``gripper_tcp``, the robot ``orbital_arm``, and the
   links and joints are listed in the file in another order;
 - ``six_joint``: joint 7 fixed (an arm without redundancy: the null space is empty);
-- ``eight_joint``: an extra pitch joint and link between link 7 and the tool.
+- ``eight_joint``: an extra pitch joint and link between link 7 and the tool;
+- ``no_visuals``: no ``<visual>`` but the base's, as a dynamics model has (the console draws a skeleton);
+  not in VARIANTS: only its drawing differs, which the console's browser test checks.
 
 Each is written as a file, as a user would give it (``urdf_path``), with its tool frame (``ee_frame``).
 """
@@ -82,6 +84,12 @@ def variant(name: str) -> Variant:
         ee_joint.find("origin").set("xyz", "0.0 0.0 0.1")
         root.extend([joint8, link8])
         joints = 8
+    elif name == "no_visuals":
+        root.set("name", "dynamics_model")
+        for link in root.iter("link"):
+            if link.get("name") != base_frame:
+                for visual in link.findall("visual"):
+                    link.remove(visual)
     else:
         raise ValueError(f"unknown variant {name!r}; choose from {VARIANTS}")
     return Variant(name, ElementTree.tostring(root, encoding="unicode"), ee_frame, base_frame, joints)

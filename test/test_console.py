@@ -9,10 +9,12 @@ function, the chaser's position projected into the page's camera.
 import io
 import json
 import math
+import os
 import re
 import threading
 import time
 import urllib.parse
+import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 import pytest
@@ -20,6 +22,8 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from PIL import Image
 from rclpy.executors import SingleThreadedExecutor
+from robot_variants import variant
+from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -32,6 +36,7 @@ from ros_helpers import NodeProcess, wait_until
 ROBOT = FreeFloatingRobot.reference("tecsas")
 BACKGROUND = (5, 7, 10)  # the scene's clear colour, 0x05070a
 LINEAR_SPEED = 0.02  # the page's default linear speed slider (m/s)
+MAX_JOINT_RATE = 0.05  # rad/s, ff_teleop's max_joint_rate here: below tecsas's URDF limit (5 deg/s)
 
 
 class Suite:
@@ -92,7 +97,7 @@ def suite():
     processes = [
         NodeProcess.ros_node("ff_kinematics", "sim_node"),
         NodeProcess.ros_node("ff_kinematics", "kinematics_node", "-p", "singular_regions:=false"),
-        NodeProcess.ros_node("ff_teleop", "teleop_node"),
+        NodeProcess.ros_node("ff_teleop", "teleop_node", "-p", f"max_joint_rate:={MAX_JOINT_RATE}"),
         NodeProcess.ros_node(
             "ff_planner",
             "planner_node",
@@ -163,6 +168,37 @@ def page(browser, suite):
     page = console_page(context, suite)
     yield page
     context.close()
+
+
+def banners_while(page, pattern: str, count: int = 10) -> list[dict]:
+    """The band (class, text) at ``count`` successive statuses whose text, as the page shows it, matches
+    the regex ``pattern`` (read in the page at the instant the status is shown)."""
+    seen = []
+    for _ in range(count):
+        after = page.evaluate("() => ffConsole.ui.statusCount")
+        handle = page.wait_for_function(
+            """([after, pattern]) => {
+                const text = document.getElementById('status-text').textContent;
+                const band = document.getElementById('banner');
+                return ffConsole.ui.statusCount > after && new RegExp(pattern).test(text)
+                    && { status: text, code: document.getElementById('status-code').textContent,
+                         banner: band.className, headline: band.textContent };
+            }""",
+            arg=[after, pattern],
+            timeout=20000,
+        )
+        seen.append(handle.json_value())
+    return seen
+
+
+def test_an_idle_console_shows_no_stale_band(page, suite):
+    """Before anyone touched anything: ff_teleop (jogging) says COMMAND_STALE, "no command received" —
+    an idle arm at rest, which the page shows as such, not as a red "STALE: arm halted" band. (On this
+    loaded machine a state can go stale now and then: that band is the truth, and not what is checked.)"""
+    shown = banners_while(page, r"^command stale; no command (received|for [\d.]+ s)$")
+    assert all(s["code"] == "COMMAND_STALE" and s["banner"] == "banner hidden" for s in shown), shown
+    ros = {m.text for _, m in suite.copy(suite.statuses)}
+    assert ros & {s["status"] for s in shown}  # what ff_teleop said, as rclpy received it
 
 
 def test_page_loads_with_no_console_errors_and_nothing_from_elsewhere(page, suite):
@@ -341,6 +377,75 @@ def test_plan_shows_progress_then_the_planners_start_and_resets_to_it(page, suit
     assert time.time() - reset < 10
 
 
+def test_rate_bars_are_against_the_limit_teleop_enforces(page, suite):
+    """While w is held, each joint's bar is |q̇| of the joint state the panel shows (the rclpy subscriber's
+    copy of it) over ff_teleop's max_joint_rate as this test set it — not over the URDF's velocity limit."""
+    page.wait_for_function("() => document.getElementById('rate-header').textContent === 'rate / limit'")
+    names = list(ROBOT.joint_names)
+    assert np.all(ROBOT.velocity_limits > 1.5 * MAX_JOINT_RATE)  # the URDF's limit would show other bars
+    page.keyboard.down("w")
+    try:
+        compared = 0
+        deadline = time.monotonic() + 20
+        while compared < 5 and time.monotonic() < deadline:
+            shown = page.evaluate(
+                """(names) => ({ stamp: ffConsole.ui.jointsStamp, widths: names.map((n) =>
+                    parseFloat(document.querySelector(`#joint-${n} .rate .fill`).style.width)) })""",
+                names,
+            )
+            with suite.lock:
+                state = next(
+                    (
+                        m
+                        for (sec, ns), m in suite.states.items()
+                        if abs(sec + ns * 1e-9 - shown["stamp"]) < 1e-6
+                    ),
+                    None,
+                )
+            if state is None or not any(state.velocity):  # not in this process's window, or not moving yet
+                page.wait_for_function(
+                    f"() => ffConsole.ui.jointsStamp !== {shown['stamp']!r}", timeout=10000
+                )
+                continue
+            _, qdot = joint_state_to_arrays(state, names)
+            expected = np.minimum(100.0, 100.0 * np.abs(qdot) / MAX_JOINT_RATE)
+            np.testing.assert_allclose(shown["widths"], expected, atol=0.06)  # shown to 0.1 %
+            assert expected.max() > 5.0  # a bar that shows something
+            compared += 1
+            page.wait_for_function(f"() => ffConsole.ui.jointsStamp !== {shown['stamp']!r}", timeout=10000)
+        assert compared >= 5
+    finally:
+        page.keyboard.up("w")
+
+
+def test_tracking_with_no_key_held_follows_the_target_and_is_no_warning(page, suite):
+    """TRACK with nothing held: ff_teleop holds the tool on the target (the arm moves with it: the target
+    spins), its status is no stale halt, and the page shows no STALE band."""
+    page.keyboard.press("t")
+    try:
+        page.wait_for_function("() => ffConsole.ui.mode === 'track'", timeout=10000)
+        start = time.time()
+        shown = banners_while(page, "no operator correction, the tool held on the target's frame")
+        assert all(s["code"] != "COMMAND_STALE" and "STALE" not in s["headline"] for s in shown), shown
+        recent = [m for t, m in suite.copy(suite.statuses) if t > start]
+        assert recent and all(m.mode == TeleopStatus.MODE_TRACK for m in recent)
+        # never halted for want of a command (a state gone stale on this loaded machine may halt it)
+        assert not any(m.code == TeleopStatus.COMMAND_STALE and "no command" in m.text for m in recent)
+        commands = [c for t, c in suite.copy(suite.commands) if t > start]
+        assert commands and np.median([np.abs(c).max() for c in commands]) > 1e-4, "the arm must follow"
+        sent = [m for t, m in suite.copy(suite.twists) if t > start and m.twist.linear.x != 0.0]
+        assert sent == [], "no key is held: the page sends no motion"
+    finally:
+        page.keyboard.press("t")
+        page.wait_for_function("() => ffConsole.ui.mode === 'jog'", timeout=10000)
+
+
+def test_a_robot_with_visuals_draws_no_skeleton(page):
+    drawn = page.evaluate("() => ffConsole.skeleton()")
+    assert drawn == {"link": [], "axis": []}
+    assert page.locator("#legend-skeleton").is_hidden()
+
+
 def test_malformed_messages_are_rejected_with_a_reason(page):
     replies = page.evaluate(
         """async () => {
@@ -505,3 +610,127 @@ def test_foxglove_client_twist_reaches_teleop_and_bad_ones_are_refused(suite):
         assert late == []
     finally:
         client.close()
+
+
+# ------------------------------------------------------------------ a robot without <visual> elements
+def urdf_joints(urdf: str) -> list[dict]:
+    """The URDF's joints, read with ElementTree: parent, child, type, origin (xyz, rpy), axis."""
+    joints = []
+    for joint in ElementTree.fromstring(urdf).iter("joint"):
+        origin, axis = joint.find("origin"), joint.find("axis")
+        joints.append(
+            {
+                "name": joint.get("name"),
+                "type": joint.get("type"),
+                "parent": joint.find("parent").get("link"),
+                "child": joint.find("child").get("link"),
+                "xyz": np.array(
+                    [
+                        float(v)
+                        for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()
+                    ]
+                ),
+                "rpy": np.array(
+                    [
+                        float(v)
+                        for v in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()
+                    ]
+                ),
+                "axis": np.array(
+                    [float(v) for v in (axis.get("xyz") if axis is not None else "1 0 0").split()]
+                ),
+            }
+        )
+    return joints
+
+
+def link_frames(joints: list[dict], root: str, base_pose, q: dict) -> dict:
+    """World placement (R, p) of every link: the URDF's origins and joint rotations chained from the
+    root at ``base_pose`` (x y z qx qy qz qw) — forward kinematics written here, from the file alone."""
+    frames = {root: (Rotation.from_quat(base_pose[3:]), np.asarray(base_pose[:3], dtype=float))}
+    pending = list(joints)
+    while pending:
+        joint = next(j for j in pending if j["parent"] in frames)
+        pending.remove(joint)
+        rotation, position = frames[joint["parent"]]
+        at = position + rotation.apply(joint["xyz"])
+        turned = rotation * Rotation.from_euler("xyz", joint["rpy"])  # URDF rpy: fixed axes x, y, z
+        if joint["type"] in ("revolute", "continuous"):
+            axis = joint["axis"] / np.linalg.norm(joint["axis"])
+            turned = turned * Rotation.from_rotvec(axis * q[joint["name"]])
+        frames[joint["child"]] = (turned, at)
+    return frames
+
+
+@pytest.fixture(scope="module")
+def bare_suite(tmp_path_factory):
+    """The suite on a robot whose links have no <visual> (the base's aside), in a DDS domain of its own."""
+    made = variant("no_visuals")
+    path = made.write(tmp_path_factory.mktemp("no_visuals"))
+    env = {"ROS_DOMAIN_ID": str((int(os.environ.get("ROS_DOMAIN_ID", "0")) + 101) % 200 + 1)}
+    robot = ["-p", f"urdf_path:={path}", "-p", f"ee_frame:={made.ee_frame}"]
+    processes = [
+        NodeProcess.ros_node("ff_kinematics", "sim_node", *robot, env=env),
+        NodeProcess.ros_node(
+            "ff_kinematics", "kinematics_node", *robot, "-p", "singular_regions:=false", env=env
+        ),
+        NodeProcess.ros_node("ff_teleop", "teleop_node", *robot, "-p", "singular_regions:=false", env=env),
+    ]
+    console = NodeProcess.ros_node(
+        "ff_console",
+        "console_node",
+        "-p",
+        "port:=0",
+        "-p",
+        "foxglove:=false",
+        "-p",
+        "scene_rate:=10.0",
+        env=env,
+    )
+    processes.append(console)
+    try:
+        line = console.wait_for_line(r"ff console: open http://", 90)
+        for process, ready in zip(processes[:3], ("simulating", "serving J", "teleop ready"), strict=True):
+            process.wait_for_line(ready, 60)
+        yield type("BareSuite", (), {"url": re.search(r"(http://\S+)", line).group(1), "variant": made})
+    finally:
+        for process in reversed(processes):
+            process.stop()
+
+
+def test_a_robot_without_visuals_is_drawn_as_a_skeleton(browser, bare_suite):
+    """A segment from each link without a <visual> to each of its child joints and the axis of each moving
+    joint into such a link, where forward kinematics of the URDF (computed here, from the file) puts
+    them at the state the page shows; the legend says what the skeleton is."""
+    context = browser.new_context(viewport={"width": 1280, "height": 720})
+    try:
+        page = console_page(context, bare_suite)
+        drawn, q, base = page.evaluate(
+            "() => [ffConsole.skeleton(), ffConsole.lastScene().q, ffConsole.lastScene().base]"
+        )
+        made = bare_suite.variant
+        joints = urdf_joints(made.urdf)
+        links_of = ElementTree.fromstring(made.urdf).iter("link")
+        visual = {link.get("name") for link in links_of if link.find("visual") is not None}
+        assert visual == {made.base_frame}
+        frames = link_frames(joints, made.base_frame, base, dict(zip(ROBOT.joint_names, q, strict=True)))
+        links = [j for j in joints if j["parent"] not in visual]
+        moving = [j for j in joints if j["type"] != "fixed" and j["child"] not in visual]
+        assert len(drawn["link"]) == len(links) == 7 and len(drawn["axis"]) == len(moving) == 7
+        segments = np.array(drawn["link"])  # (segments, 2 ends, xyz)
+        for j in links:  # from the parent link's origin to the joint's
+            ends = np.array([frames[j["parent"]][1], frames[j["child"]][1]])
+            gaps = np.abs(segments - ends).max(axis=(1, 2))
+            assert gaps.min() < 1e-4, (j["name"], gaps.min())
+        for j in moving:  # an axis segment through the joint's origin along its world axis
+            rotation, origin = frames[j["child"]]
+            direction = rotation.apply(j["axis"] / np.linalg.norm(j["axis"]))
+            match = [s for s in drawn["axis"] if np.linalg.norm((np.add(s[0], s[1]) / 2) - origin) < 1e-4]
+            assert len(match) >= 1, j["name"]
+            along = np.subtract(match[0][1], match[0][0])
+            assert np.linalg.norm(np.cross(along / np.linalg.norm(along), direction)) < 1e-4
+        assert page.locator("#legend-skeleton").is_visible()
+        assert "skeleton" in page.locator("#legend-skeleton").text_content()
+        assert page.errors == []
+    finally:
+        context.close()

@@ -117,10 +117,11 @@ class Harness:
                 return
         raise AssertionError(f"{attempts} windows of {window} statuses, each with a stale warning: {warned}")
 
-    def settle(self, count: int = 30) -> None:
-        """Wait for ``count`` statuses without sending anything."""
+    def settle(self, count: int = 30, of: str = "statuses", what: str = "statuses") -> None:
+        """Wait for ``count`` statuses (or ``of="states"``: joint states) without sending anything."""
         self.clear()
-        spin_until(self.node, lambda: len(self.statuses) >= count, what="statuses")
+        received = getattr(self, of)
+        spin_until(self.node, lambda: len(received) >= count, timeout=30, what=what)
 
 
 @pytest.fixture(scope="module")
@@ -291,14 +292,9 @@ def test_pause_holds_the_arm_and_resume_moves_it_again(suite):
     assert np.abs(harness.commands[-1]).max() > 1e-4
 
 
-def test_tracking_mode_follows_the_docking_point_of_the_spinning_target(suite):
-    """Section 5.2: target at 4 deg/s, operator idle (zero relative twist); until a limit acts the tool
-    stays where tracking took it on the target — the docking frame, give or take the millimetres the target
-    turned while tracking was being entered — measured from the simulator's own poses, not ff_teleop's."""
-    harness, _, _ = suite
-    restart(harness, SetTeleopMode.Request.MODE_TRACK, spin=SPIN)
-    harness.commanding(np.zeros(6), 1000, what="10 s of tracking", of="states")
-    assert all(s.mode == TeleopStatus.MODE_TRACK for s in harness.statuses[-900:])
+def tracking_errors(harness):
+    """(held, errors): the tool's placement on the target when tracking began, and each joint state's
+    distance of the tool from that placement carried by the target — from the simulator's own poses."""
     placements = [
         (
             pin.XYZQUATToSE3(harness.target_poses[stamp]),
@@ -308,9 +304,21 @@ def test_tracking_mode_follows_the_docking_point_of_the_spinning_target(suite):
         if stamp in harness.base_poses and stamp in harness.target_poses
     ]
     held = placements[0][0].actInv(placements[0][1])  # the tool on the target, as tracking holds it
+    errors = [np.linalg.norm(tool.translation - (target * held).translation) for target, tool in placements]
+    return held, errors
+
+
+def test_tracking_mode_follows_the_docking_point_of_the_spinning_target(suite):
+    """Section 5.2: target at 4 deg/s, operator idle (zero relative twist); until a limit acts the tool
+    stays where tracking took it on the target — the docking frame, give or take the millimetres the target
+    turned while tracking was being entered — measured from the simulator's own poses, not ff_teleop's."""
+    harness, _, _ = suite
+    restart(harness, SetTeleopMode.Request.MODE_TRACK, spin=SPIN)
+    harness.commanding(np.zeros(6), 1000, what="10 s of tracking", of="states")
+    assert all(s.mode == TeleopStatus.MODE_TRACK for s in harness.statuses[-900:])
+    held, errors = tracking_errors(harness)
     # Entered on the docking frame, 28 mm/s of docking point motion times the time it took (< 0.2 s).
     assert np.linalg.norm(held.translation - TOOL_IN_TARGET.translation) < 5e-3
-    errors = [np.linalg.norm(tool.translation - (target * held).translation) for target, tool in placements]
     # The docking point moves at 0.4 m * 4 deg/s = 28 mm/s; one 10 ms step of lag is 0.3 mm.
     assert len(errors) > 800 and max(errors) < 2e-3, f"max tracking error {max(errors):.4f} m"
     # ~/desired_pose: that held reference on the moving target, the target read a cycle before at most.
@@ -321,6 +329,30 @@ def test_tracking_mode_follows_the_docking_point_of_the_spinning_target(suite):
         expected = pin.XYZQUATToSE3(harness.target_poses[latest]) * held
         assert np.linalg.norm(desired[:3] - expected.translation) < 2e-3
     assert all(s.position_error < 2e-3 for s in harness.statuses[-900:])
+
+
+def test_a_silent_link_in_tracking_mode_holds_the_docking_point(suite):
+    """Issue 20: no operator command at all (never one since tracking began) is no halt in tracking mode:
+    the on-board loop holds the tool on the spinning target's docking frame — measured from the
+    simulator's poses — and the status is no warning, saying there is no correction."""
+    harness, _, _ = suite
+    restart(harness, SetTeleopMode.Request.MODE_TRACK, spin=SPIN)
+    harness.settle(500, of="states", what="5 s of tracking without a command")
+    held, errors = tracking_errors(harness)
+    assert len(errors) > 400 and max(errors) < 2e-3, f"max tracking error {max(errors):.4f} m"
+    # The held point moved at least 14 cm meanwhile (5 s of the target's turn): a halted arm would be off.
+    stamps = [stamp for stamp, _, _ in harness.states if stamp in harness.target_poses]
+    first, last = (pin.XYZQUATToSE3(harness.target_poses[stamps[k]]) * held for k in (0, -1))
+    assert np.linalg.norm(last.translation - first.translation) > 0.1
+    moving = [np.abs(c).max() for c in harness.commands]
+    assert np.median(moving) > 1e-3, "the arm must follow the target, not halt"
+    last = harness.statuses[-300:]
+    assert all(s.mode == TeleopStatus.MODE_TRACK for s in last)
+    # no warning: a state stale on this loaded machine is the one exception the other tests allow too
+    warned = {s.text for s in last if s.code != TeleopStatus.NO_WARNING}
+    assert all("joint_states stale" in text or "base_pose stale" in text for text in warned), warned
+    assert sum(s.code == TeleopStatus.NO_WARNING for s in last) > 250
+    assert all("no operator correction" in s.text for s in last if s.code == TeleopStatus.NO_WARNING)
 
 
 def test_unknown_mode_is_refused(suite):

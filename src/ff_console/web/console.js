@@ -25,15 +25,24 @@ const WARNINGS = {
   JOINT_RATE_SCALED: ['warn', 'JOINT RATE LIMIT: motion scaled down'],
   JOINT_BOUND: ['warn', 'JOINT BOUND: a joint is at its limit'],
   TOO_CLOSE_TO_TARGET: ['bad', 'TOO CLOSE TO THE TARGET'],
-  COMMAND_STALE: ['bad', 'STALE: arm halted'],
+  COMMAND_STALE: ['bad', 'STALE: arm halted'],   // unless idle (IDLE below)
   INVALID_COMMAND: ['bad', 'INVALID COMMAND: arm halted'],
   PAUSED: ['info', 'PAUSED'],
 };
 
+// ff_teleop's reasons when the operator sends nothing (ff_teleop.command_age): an idle arm, no warning —
+// in jog it holds still (COMMAND_STALE), in track it holds the docking point (NO_WARNING).
+const IDLE = /no command (received|for )/;
+// Tracking without the operator's correction for another reason: its commands arrive stale and are dropped.
+const DROPPED = /no operator correction/;
+const SKELETON_AXIS = 0.12;           // m, half length of a joint axis drawn where its link has no <visual>
+
 const $ = (id) => document.getElementById(id);
 const stats = { sceneUpdates: 0, frames: 0, latencies: [], errors: [], started: performance.now() };
-const ui = { frame: 'world', mode: null, paused: false, lastStatus: null, lastStatusAt: 0, lastSceneAt: 0 };
-window.ffConsole = { stats, ui, ghostVisible: () => !!ghostChaser?.visible };
+const ui = { frame: 'world', mode: null, paused: false, lastStatus: null, lastStatusAt: 0, lastSceneAt: 0, statusCount: 0 };
+window.ffConsole = {
+  stats, ui, ghostVisible: () => !!ghostChaser?.visible, skeleton: () => skeletonOf(chaser), lastScene: () => lastScene,
+};
 
 // ------------------------------------------------------------------------------------------ the scene
 const canvas = $('scene');
@@ -123,20 +132,56 @@ function paint(robot, colour, opacity) {
   });
 }
 
+// A link without a <visual> (a dynamics model's) is drawn as a skeleton: a segment from its origin to each
+// child joint (the kinematic tree) and, where a moving joint leads to it, that joint's axis.
+function addSkeleton(robot, colour, opacity) {
+  const bare = (link) => link?.isURDFLink && !link.children.some((child) => child.isURDFVisual);
+  const material = new THREE.LineBasicMaterial({ color: colour, transparent: opacity < 1, opacity });
+  const line = (kind, a, b) => {
+    const segment = new THREE.Line(new THREE.BufferGeometry().setFromPoints([a, b]), material);
+    segment.userData.skeleton = kind;
+    return segment;
+  };
+  for (const joint of Object.values(robot.joints)) {
+    if (bare(joint.parent)) joint.parent.add(line('link', new THREE.Vector3(), joint.position.clone()));
+    const child = joint.children.find((object) => object.isURDFLink);
+    if (joint.jointType !== 'fixed' && bare(child)) {
+      const half = joint.axis.clone().multiplyScalar(SKELETON_AXIS);
+      joint.add(line('axis', half.clone().negate(), half));
+    }
+  }
+}
+
+// The skeleton drawn: its segments' end points in world coordinates, by kind (for tests and the legend).
+function skeletonOf(robot) {
+  const drawn = { link: [], axis: [] };
+  robot?.updateMatrixWorld(true);
+  robot?.traverse((object) => {
+    if (!object.userData.skeleton) return;
+    const points = object.geometry.attributes.position;
+    drawn[object.userData.skeleton].push([0, 1].map((k) =>
+      new THREE.Vector3().fromBufferAttribute(points, k).applyMatrix4(object.matrixWorld).toArray()));
+  });
+  return drawn;
+}
+
 function buildRobots(hello) {
   for (const object of [chaser, target, ghostChaser, ghostTarget]) if (object) scene.remove(object);
   chaser = loader.parse(hello.robot_urdf);
   paint(chaser, 0xb8c2d0, 1.0);
+  addSkeleton(chaser, 0xe8eef6, 1.0);
   target = loader.parse(hello.target_urdf);
   paint(target, 0xd08a3c, 1.0);
   ghostChaser = loader.parse(hello.robot_urdf);
   paint(ghostChaser, 0x7fdc7f, 0.28);
+  addSkeleton(ghostChaser, 0x7fdc7f, 0.6);
   ghostTarget = loader.parse(hello.target_urdf);
   paint(ghostTarget, 0x7fdc7f, 0.2);
   ghostChaser.visible = ghostTarget.visible = false;
   target.visible = false;
   scene.add(chaser, target, ghostChaser, ghostTarget);
   if (regions) chaser.add(regions);
+  $('legend-skeleton').classList.toggle('hidden', skeletonOf(chaser).link.length === 0);
 }
 
 // The regions fill much of the workspace (our arm's reach limit is one of them): drawn faint, and bright
@@ -253,10 +298,10 @@ function applyScene(message) {
   const now = performance.now();
   if (now - lastPanelUpdate > PANEL_PERIOD_MS) {     // the DOM is repainted in software too: 10 Hz is plenty
     lastPanelUpdate = now;
-    updateJoints(message.q, message.qdot);
+    updateJoints(message.q, message.qdot, message.stamp);
     showGauges(message);
   }
-  record('max_rate', message.qdot ? Math.max(...message.qdot.map((v, i) => Math.abs(v) / limits.velocity_limits[i])) : null);
+  record('max_rate', message.qdot ? Math.max(...message.qdot.map((v, i) => Math.abs(v) / rateLimit(i))) : null);
   lastScene = message;
 }
 
@@ -346,7 +391,21 @@ function buildJointRows() {
   });
 }
 
-function updateJoints(q, qdot) {
+// The joint rate limit the bars are against: ff_teleop's enforced one (~/joint_rate_limits), the URDF's
+// until that is known; a joint with neither shows no bar.
+function rateLimit(i) {
+  return limits.rate_limits?.[i] ?? limits.velocity_limits[i] ?? Infinity;
+}
+
+function showRateHeader() {
+  const enforced = !!limits.rate_limits;
+  $('rate-header').textContent = enforced ? 'rate / limit' : 'rate / URDF limit';
+  $('rate-header').title = enforced ? 'joint rate against the limit ff_teleop enforces'
+    : "ff_teleop's enforced limits not received yet: against the URDF's velocity limits";
+}
+
+function updateJoints(q, qdot, stamp) {
+  ui.jointsStamp = stamp;   // the joint state the panel shows
   jointNames.forEach((name, i) => {
     const row = $(`joint-${name}`);
     const lower = limits.lower[i], upper = limits.upper[i];
@@ -358,12 +417,13 @@ function updateJoints(q, qdot) {
     row.querySelector('.hi').style.cssText = `right:0;width:${100 * margin}%`;
     row.classList.toggle('bound', bounded && (q[i] - lower < 5 * DEG || upper - q[i] < 5 * DEG));
     row.title = `${name}: ${(q[i] / DEG).toFixed(1)}°` + (bounded ? ` in [${(lower / DEG).toFixed(0)}°, ${(upper / DEG).toFixed(0)}°]` : ' (continuous)');
-    const rate = qdot ? Math.abs(qdot[i]) / limits.velocity_limits[i] : 0;
+    const rate = qdot ? Math.abs(qdot[i]) / rateLimit(i) : 0;
     const bar = row.querySelector('.rate');
     bar.querySelector('.fill').style.width = `${Math.min(100, 100 * rate).toFixed(1)}%`;
     bar.classList.toggle('high', rate > 0.8);
     bar.classList.toggle('limit', rate > 0.99);
     row.querySelector('.rate-value').textContent = qdot ? `${(qdot[i] / DEG).toFixed(2)}°/s` : '';
+    bar.title = Number.isFinite(rateLimit(i)) ? `limit ${(rateLimit(i) / DEG).toFixed(2)}°/s` : 'no limit';
   });
 }
 
@@ -398,6 +458,7 @@ function showGauges(message) {
 function applyStatus(status) {
   ui.lastStatus = status;
   ui.lastStatusAt = performance.now();
+  ui.statusCount += 1;
   ui.mode = status.mode;
   $('mode').textContent = status.mode.toUpperCase();
   $('btn-mode').textContent = status.mode === 'track' ? 'Jog' : 'Track';
@@ -423,8 +484,10 @@ function showBanner() {
     [severity, headline, detail] = ['bad', 'STALE: no status from ff_teleop', `nothing on ${'/ff_teleop/status'} for more than ${STALE_S} s`];
   } else if (now - ui.lastSceneAt > STALE_S * 1000) {
     [severity, headline, detail] = ['bad', 'STALE: no joint states', 'the scene is not live'];
-  } else if (ui.lastStatus.code_name === 'COMMAND_STALE' && /no command for/.test(ui.lastStatus.text)) {
+  } else if (ui.lastStatus.code_name === 'COMMAND_STALE' && IDLE.test(ui.lastStatus.text)) {
     severity = null;                      // idle: no operator command, the arm holds still (normal)
+  } else if (ui.lastStatus.code_name === 'NO_WARNING' && DROPPED.test(ui.lastStatus.text) && !IDLE.test(ui.lastStatus.text)) {
+    [severity, headline, detail] = ['warn', 'COMMANDS DROPPED: they arrive stale; the arm holds the docking point', ui.lastStatus.text];
   } else if (WARNINGS[ui.lastStatus.code_name]) {
     [severity, headline] = WARNINGS[ui.lastStatus.code_name];
     detail = ui.lastStatus.text;
@@ -654,11 +717,15 @@ function connect() {
       case 'hello':
         rootLink = message.root_link;
         jointNames = message.joint_names;
+        // sent again when ff_teleop's rate limits arrive: the robots are rebuilt only for new URDFs
+        if (!limits || limits.robot_urdf !== message.robot_urdf || limits.target_urdf !== message.target_urdf) {
+          buildRobots(message);
+        }
         limits = message;
         $('linear-speed').max = message.max_linear_speed;
         $('angular-speed').max = message.max_angular_speed;
-        buildRobots(message);
         buildJointRows();
+        showRateHeader();
         break;
       case 'regions': buildRegions(message); break;
       case 'scene': pendingScene = message; ui.lastSceneAt = performance.now(); break;

@@ -1,8 +1,9 @@
 """console_node (node ``ff_console``): the operator console in a browser, and the Foxglove bridge beside it.
 
 Subscribes ``/robot_description`` and ``/target_description`` (std_msgs/String, transient local: the page
-draws both URDFs), ``joint_states``, ``base_pose``, ``target_pose``, ``target_twist``, ``/ff_teleop/status``
-and ``/ff_kinematics/singular_regions``; publishes ``/ff_teleop/twist_cmds`` (geometry_msgs/TwistStamped,
+draws both URDFs), ``joint_states``, ``base_pose``, ``target_pose``, ``target_twist``, ``/ff_teleop/status``,
+``/ff_teleop/joint_rate_limits`` (the rate limits ff_teleop enforces: the page's rate bars are against
+them) and ``/ff_kinematics/singular_regions``; publishes ``/ff_teleop/twist_cmds`` (geometry_msgs/TwistStamped,
 frame ``world`` or ``ee``) for the page's held keys, gamepad and sliders; calls ``/ff_teleop/set_mode``,
 ``/ff_teleop/pause``, the ``/ff_planner/optimize`` action (Plan, with progress) and ``/ff_sim/reset``
 (Reset to plan). The page is served on ``http://<host>:<port>/`` (:mod:`ff_console.server`), the Foxglove
@@ -10,7 +11,11 @@ WebSocket server on ``ws://<foxglove_host>:<foxglove_port>`` (:mod:`ff_console.n
 
 A twist is published when a page sends one, stamped on arrival, and never repeated here: the page sends
 them only while it has focus and an input is active, so a hidden page, a closed tab or a dropped
-connection leaves ff_teleop without commands and its ``incoming_command_timeout`` halts the arm.
+connection leaves ff_teleop without commands: after its ``incoming_command_timeout`` a jogging arm halts
+and a tracking one holds the docking point (the on-board loop, no operator correction).
+
+The robot is the one ff_kinematics publishes on ``/robot_description`` (this node takes no ``urdf_path``:
+it draws whatever robot the suite runs, its tool frame named by ``ee_frame``).
 """
 
 from __future__ import annotations
@@ -145,6 +150,10 @@ class ConsoleNode(Node):
         self.create_subscription(TwistStamped, "target_twist", self.on_target_twist, 10)
         self.status = None
         self.create_subscription(TeleopStatus, f"{teleop}/status", self.on_status, 10)
+        self.rate_limits: JointState | None = None  # ff_teleop's enforced limits, as it published them
+        self.create_subscription(
+            JointState, f"{teleop}/joint_rate_limits", self.on_rate_limits, LATCHED_QOS
+        )
         self.create_timer(1.0 / params["status_rate"], self.send_status)
         self.create_subscription(MarkerArray, REGIONS_TOPIC, self.on_regions, REGIONS_QOS)
         self.manipulability = None
@@ -235,12 +244,39 @@ class ConsoleNode(Node):
         self.target_xml = message.data
         self.setup_scene()
 
+    def on_rate_limits(self, message: JointState) -> None:
+        self.rate_limits = message
+        if self.scene is not None:
+            self.send_hello()
+
+    def enforced_rate_limits(self) -> list | None:
+        """ff_teleop's joint rate limits in this robot's joint order (rad/s; None for a joint without
+        one); None until they are known or when they are not this robot's joints (logged)."""
+        message, robot = self.rate_limits, self.robot
+        if message is None or robot is None:
+            return None
+        by_name = dict(zip(message.name, message.velocity, strict=False))
+        if len(message.name) != len(message.velocity) or set(by_name) != set(robot.joint_names):
+            self.reject(
+                f"joint_rate_limits rejected: joints {list(message.name)} with {len(message.velocity)} "
+                f"limits, expected the limits of {list(robot.joint_names)}"
+            )
+            return None
+        return [
+            by_name[name] if math.isfinite(by_name[name]) and by_name[name] > 0 else None
+            for name in robot.joint_names
+        ]
+
     def setup_scene(self) -> None:
         if self.robot is None or self.satellite is None:
             return
         self.scene = SceneModel(self.robot, self.satellite)
         if self.polylines is not None:
             self.scene.set_regions(self.polylines)
+        self.send_hello()
+
+    def send_hello(self) -> None:
+        """The page's "hello": both URDFs, the joints, their limits and the enforced rate limits."""
         robot = self.robot
         finite = lambda values: [v if math.isfinite(v) else None for v in values.tolist()]  # noqa: E731
         self.server.update(
@@ -254,7 +290,8 @@ class ConsoleNode(Node):
                 "arm_joint_names": list(robot.arm_joint_names),
                 "lower": finite(robot.lower),
                 "upper": finite(robot.upper),
-                "velocity_limits": robot.velocity_limits.tolist(),
+                "velocity_limits": finite(robot.velocity_limits),
+                "rate_limits": self.enforced_rate_limits(),
                 "max_linear_speed": self.limits.max_linear_speed,
                 "max_angular_speed": self.limits.max_angular_speed,
             },

@@ -9,7 +9,10 @@ cache). It publishes ``joint_velocity_commands`` (std_msgs/Float64MultiArray, ro
 and ``~/status`` (ff_msgs/TeleopStatus; in tracking mode also ``~/desired_pose``, geometry_msgs/PoseStamped:
 the reference (13) drives the end-effector to) the moment a twist arrives (and, in tracking mode, new joint
 states), at most ``max_command_rate`` times a second, and at least every 1/``publish_rate`` s (the
-watchdog that applies the timeouts and the stop ramp when nothing arrives). Services: ``~/set_mode``
+watchdog that applies the timeouts and the stop ramp when nothing arrives). ``~/joint_rate_limits``
+(sensor_msgs/JointState, transient local, once at start: ``velocity`` holds the rate limit enforced on
+each joint, the smaller of ``max_joint_rate`` and the URDF's velocity limit, rad/s) is what a display
+shows joint rates against. Services: ``~/set_mode``
 (ff_msgs/srv/SetTeleopMode: jog or track) and ``~/pause`` (std_srvs/SetBool).
 
 Everything that decides is ff_teleop.controller.Controller (the safety precedence and the tracking
@@ -31,6 +34,7 @@ from ff_kinematics.conventions import brief
 from ff_kinematics.nodes.common import RECORDABLE_DEPTH, SERVICE_QOS
 from ff_kinematics.nodes.node_tools import NodeSettings, ReasonLog, declare_configs, run_node
 from ff_kinematics.nodes.regions_source import RegionsSettings, start_regions
+from ff_kinematics.nodes.tf_publisher import LATCHED_QOS
 from ff_kinematics.parameters import check_fields, parameter
 from ff_kinematics.sources import RobotSource, TargetSource
 from ff_msgs.msg import TeleopStatus
@@ -103,6 +107,11 @@ class TeleopNode(Node):
         )
         self.status_pub = self.create_publisher(TeleopStatus, "~/status", RECORDABLE_DEPTH)
         self.desired_pub = self.create_publisher(PoseStamped, "~/desired_pose", RECORDABLE_DEPTH)
+        self.rate_limits_pub = self.create_publisher(JointState, "~/joint_rate_limits", LATCHED_QOS)
+        limits = JointState(name=list(self.robot.joint_names))
+        limits.velocity = self.controller.resolver.rate_limits.tolist()
+        limits.header.stamp = self.get_clock().now().to_msg()
+        self.rate_limits_pub.publish(limits)
         self.create_subscription(TwistStamped, "~/twist_cmds", self.on_twist_stamped, OPERATOR_LINK_QOS)
         self.create_subscription(Twist, "~/twist_cmds_unstamped", self.on_twist_unstamped, OPERATOR_LINK_QOS)
         # The newest state only (LATEST_STATE_QOS says why). Serialized joint states: an oversized one is

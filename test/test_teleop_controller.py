@@ -296,3 +296,32 @@ def test_tracking_drops_a_stale_command_it_never_moves_the_arm(arrival, sent, re
         commanded.update_command([0.0, 0.0, math.nan, 0.0, 0.0, 0.0], "world", 10.0)
     result = commanded.step(10.0)
     assert result.status is Status.INVALID_COMMAND and not np.any(result.joint_rates)
+
+
+def test_a_halt_for_a_stale_state_keeps_the_tracking_reference():
+    """A joint state 0.3 s late halts the arm; when states come again tracking goes on toward the same
+    frame on the target (the docking point it held), not one resynced where the halt left the tool.
+    Pausing does start afresh from the tool."""
+    pose, twist = spinning_target()
+    c = controller()
+    c.update_target(pin.SE3ToXYZQUAT(pose(0.0)), twist)
+    c.update_joint_positions(Q, 0.0)
+    c.update_base_pose(BASE, 0.0)
+    c.set_mode(Mode.TRACK)
+    c.step(0.0)
+    held = pin.XYZQUATToSE3(c.desired(pin.SE3ToXYZQUAT(pose(0.0)), twist)[0])
+    assert c.step(0.3).status is Status.COMMAND_STALE  # the state is 0.3 s old: halted
+    moved = pin.SE3ToXYZQUAT(pose(0.3))
+    c.update_target(moved, twist)
+    c.update_joint_positions(Q, 0.3)  # the tool where the halt left it, the target turned on
+    c.update_base_pose(BASE, 0.3)
+    result = c.step(0.31)
+    np.testing.assert_allclose(
+        c.desired_pose, pin.SE3ToXYZQUAT(pose(0.3) * pose(0.0).actInv(held)), atol=1e-12
+    )
+    assert result.position_error > 5e-3  # 8 mm of the docking point's travel to catch up
+    c.set_paused(True)
+    c.step(0.32)
+    c.set_paused(False)
+    c.step(0.33)
+    np.testing.assert_allclose(c.desired_pose[:3], ROBOT.ee_pose(Q, BASE)[:3], atol=1e-12)

@@ -19,6 +19,7 @@ status by one safety precedence, most severe first:
 5. otherwise the resolver's rates: jog mode resolves the operator's twist (world or end-effector axes);
    tracking mode runs :meth:`Controller.tracking_step`, the closed loop (13) on a frame fixed to the
    target (the end-effector's pose relative to the target when tracking began, moved by the operator).
+   A halt (2. or 3.) keeps that frame: the arm returns to it when the halt ends.
 
 :meth:`Controller.tracking_step` is also ff_planner's cost step (with the operator's twist at zero), so
 the planner predicts what the node does by construction. A :class:`Controller` is stateful (the
@@ -352,9 +353,11 @@ class Controller:
         return result
 
     def _halted(self, result: Resolution) -> Resolution:
+        """A halt keeps the tracking reference: once the state is fresh again the arm goes back to the
+        docking point it held (a stalled process does not move the operator's goal); pausing, or
+        switching mode, starts tracking afresh from the end-effector."""
         self._stale_since = None
         self._rates_at_stale = np.zeros(self.robot.n)
-        self.reference_valid = False
         return result
 
     # ----------------------------------------------------------------------------------- tracking

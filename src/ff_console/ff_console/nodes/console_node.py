@@ -151,9 +151,7 @@ class ConsoleNode(Node):
         self.status = None
         self.create_subscription(TeleopStatus, f"{teleop}/status", self.on_status, 10)
         self.rate_limits: JointState | None = None  # ff_teleop's enforced limits, as it published them
-        self.create_subscription(
-            JointState, f"{teleop}/joint_rate_limits", self.on_rate_limits, LATCHED_QOS
-        )
+        self.create_subscription(JointState, f"{teleop}/joint_rate_limits", self.on_rate_limits, LATCHED_QOS)
         self.create_timer(1.0 / params["status_rate"], self.send_status)
         self.create_subscription(MarkerArray, REGIONS_TOPIC, self.on_regions, REGIONS_QOS)
         self.manipulability = None

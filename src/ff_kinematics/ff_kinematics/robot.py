@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from ff_kinematics.conventions import QUATERNION_TOLERANCE, as_pose, as_vector, se3_to_pose, skew
+from ff_kinematics.description import build_models, read_description
 from ff_kinematics.fast_linalg import factor_and_solve, solve, solve_factored
 
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -60,10 +61,11 @@ class RobotData:
         "base_factor",
         "base_reaction",
         "configuration",
+        "distance_results",
+        "distance_transforms",
         "geometry",
         "model",
         "pinocchio",
-        "scratch",
         "velocity",
     )
 
@@ -79,8 +81,11 @@ class RobotData:
         """A_b^-1 A_q (6, n) at :attr:`configuration` once a call computed it (None: not yet, or stale)."""
         self.base_factor: tuple[np.ndarray, np.ndarray] | None = None
         """LU factor of A_b that came with :attr:`base_reaction`, for further momentum solves."""
-        self.scratch: dict = {}
-        """Reusable objects of other modules' hot paths (e.g. the distance's coal transforms)."""
+        self.distance_transforms: list = []
+        """Reusable ``coal.Transform3s`` of the chaser-target distance (ff_kinematics.objectives): creating
+        one costs more than a box-cylinder distance, setting one a fifth of that."""
+        self.distance_results: list = []
+        """Reusable ``coal.DistanceResult`` of the same, one per body pair and one for the refinement."""
 
 
 class _ThreadData(threading.local):
@@ -208,17 +213,12 @@ class FreeFloatingRobot:
     @classmethod
     def from_urdf(cls, path, ee_frame: str = "ee") -> FreeFloatingRobot:
         """Load a URDF whose root link is the spacecraft base; a free-flyer root joint is added."""
-        with open(path) as stream:
-            return cls.from_urdf_string(stream.read(), ee_frame)
+        return cls.from_urdf_string(read_description("URDF", path), ee_frame)
 
     @classmethod
     def from_urdf_string(cls, xml: str, ee_frame: str = "ee") -> FreeFloatingRobot:
-        """As :meth:`from_urdf`, from the URDF text."""
-        try:
-            model = pin.buildModelFromXML(xml, pin.JointModelFreeFlyer())
-            collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
-        except (RuntimeError, ValueError) as error:
-            raise ValueError(f"cannot parse URDF: {error}") from None
+        """As :meth:`from_urdf`, from the URDF text (checked first: :mod:`ff_kinematics.description`)."""
+        model, collision = build_models(xml)
         return cls(model, ee_frame, collision, urdf=xml)
 
     @classmethod

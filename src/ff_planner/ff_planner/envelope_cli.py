@@ -17,6 +17,8 @@ import pathlib
 import sys
 import time
 
+from ff_planner.progress import show_progress
+
 DEFAULT_CACHE = pathlib.Path.home() / ".cache" / "ff" / "envelope"
 
 
@@ -115,7 +117,9 @@ def build(args):
     else:
         fields["robot"] = args.robot
     if args.target_urdf:
-        fields["target_urdf"] = pathlib.Path(args.target_urdf).read_text()
+        from ff_kinematics.description import read_description
+
+        fields["target_urdf"] = read_description("--target-urdf", args.target_urdf)
     if args.target_inertia:
         fields["target_inertia"] = _vector(args.target_inertia, 9, "--target-inertia")
     optional = {
@@ -149,13 +153,12 @@ def _format_time(seconds: float | None) -> str:
 
 def progress_bar(progress) -> None:
     """``[#####.....] 12/50 tasks (3 cached), 0:41 elapsed, ETA 1:52`` on stderr, redrawn in place."""
-    width = 30
-    done = progress.done * width // max(1, progress.total)
-    sys.stderr.write(
-        f"\r[{'#' * done}{'.' * (width - done)}] {progress.done}/{progress.total} tasks "
-        f"({progress.cached} cached), {_format_time(progress.elapsed)} elapsed, ETA {_format_time(progress.eta)} "
+    show_progress(
+        progress.done,
+        progress.total,
+        f"{progress.done}/{progress.total} tasks ({progress.cached} cached), "
+        f"{_format_time(progress.elapsed)} elapsed, ETA {_format_time(progress.eta)} ",
     )
-    sys.stderr.flush()
 
 
 def table(envelope: dict) -> str:

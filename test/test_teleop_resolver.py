@@ -416,7 +416,9 @@ def test_damped_rates_stay_bounded_and_continuous_into_a_singularity(robot):
     # The pure pseudo-inverse (2) blows up on the same path, as |v| / sigma_min (numpy's SVD pseudo-inverse,
     # a second method, agrees wherever J has full rank) ...
     pure, _, _ = rates_along(200, "pure")
-    path = [robot.generalized_jacobian(start + s * (singular - start), BASE) for s in np.linspace(0.0, 1.0, 201)]
+    path = [
+        robot.generalized_jacobian(start + s * (singular - start), BASE) for s in np.linspace(0.0, 1.0, 201)
+    ]
     for jacobian, rates in zip(path[:-1], pure[:-1], strict=True):
         np.testing.assert_allclose(rates, np.linalg.pinv(jacobian) @ twist, rtol=1e-6, atol=1e-12)
     left_last, values_last, _ = np.linalg.svd(path[-2])

@@ -283,7 +283,7 @@ NODE_CASES = [
     ("ff_kinematics", "sim_node", ["-p", "max_step:=0.0"], "max_step"),
     ("ff_kinematics", "kinematics_node", ["-p", "point:=[.nan, 0.0, 0.0]"], "point"),
     ("ff_teleop", "teleop_node", ["-p", "max_joint_rate:=1e9"], "max_joint_rate"),
-    ("ff_planner", "planner_node", ["-p", "dt:=1"], "dt"),  # an integer for a double
+    ("ff_planner", "planner_node", ["-p", "dt:=2"], "dt"),  # an integer for a double, above its 1 s maximum
     (
         "ff_kinematics",
         "kinematics_node",

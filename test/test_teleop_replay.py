@@ -4,8 +4,9 @@
 its operator without tremor: with white noise on each command the replay's commands would depend on
 which of two consecutive noisy twists a cycle saw, which no replay controls.
 Its inputs — joint states, base pose, target pose and twist, the operator's twists — are played back
-with `ff play`; ff_teleop, started in tracking mode as the session's was switched to, answers with
-joint commands that are compared with the recorded ones at the same bag time.
+with `ff play`; ff_teleop, switched to tracking mode at the bag time the session's was (a tracking arm
+follows the target with no operator twist, so the moment tracking begins fixes its reference), answers
+with joint commands that are compared with the recorded ones at the same bag time.
 """
 
 from pathlib import Path
@@ -17,6 +18,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ff_bag.messages import decoded_messages
+from ff_msgs.srv import SetTeleopMode
 from ros_helpers import NodeProcess, spin_until
 
 SESSION = Path(__file__).resolve().parents[1] / "bags" / "reference" / "teleop_session"
@@ -45,10 +47,11 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
     command_values = np.array([m.data for _, m in commands])
     assert len(commands) > 300 and np.abs(command_values).max() > 0.5 * RATE_LIMIT  # the session moved
 
+    # The station switches ff_teleop to tracking just before its first twist (the session's ff_teleop was in
+    # jog mode, halted, until then): switched here one cycle before that twist's bag time.
+    switched_at = recorded("/ff_teleop/twist_cmds")[0][0] - 10_000_000
     # On the bag's clock, as a replay must be: ff_teleop judges a twist's age by its stamp too.
-    teleop = NodeProcess.ros_node(
-        "ff_teleop", "teleop_node", "-p", "initial_mode:=track", "-p", "use_sim_time:=true"
-    )
+    teleop = NodeProcess.ros_node("ff_teleop", "teleop_node", "-p", "use_sim_time:=true")
     teleop.wait_for_line("teleop ready")
     rclpy.init()
     node = rclpy.create_node("teleop_replay_test")
@@ -70,11 +73,21 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
         lambda m: replayed.append((now(), np.array(m.data))),
         reliable,
     )
+    set_mode = node.create_client(SetTeleopMode, "/ff_teleop/set_mode")
+    switch: list = []  # the set_mode call, once made
+
+    def played_and_switched() -> bool:
+        if not switch and offsets and now() - int(np.median(offsets)) >= switched_at:
+            switch.append(set_mode.call_async(SetTeleopMode.Request(mode=SetTeleopMode.Request.MODE_TRACK)))
+        return player.process.poll() is not None
+
+    spin_until(node, set_mode.service_is_ready, what="/ff_teleop/set_mode")
     player = NodeProcess.ff(
         "play", str(SESSION), "--topics", *INPUTS, "--wait-for-subscribers", "--clock", str(CLOCK_RATE)
     )
     try:
-        spin_until(node, lambda: player.process.poll() is not None, timeout=120, what="the playback to end")
+        spin_until(node, played_and_switched, timeout=120, what="the playback to end")
+        assert switch and switch[0].done() and switch[0].result().success, "tracking mode was not entered"
         assert player.process.returncode == 0, "".join(player.lines)
     finally:
         node.destroy_node()
@@ -82,8 +95,12 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
         assert teleop.stop() == 0, "".join(teleop.lines)
     offset = int(np.median(offsets))
     # Commands of the replay while its inputs were flowing, mapped to bag time.
-    moving = [(t - offset, c) for t, c in replayed if command_times[0] <= t - offset <= command_times[-1]]
-    assert len(moving) > 0.8 * len(commands)
+    # ... up to the operator's last twist: the session was recorded when a tracking ff_teleop halted once the
+    # operator stopped; it now holds the docking point (issue 18 section 4, tested in test_teleop_controller).
+    last_twist = recorded("/ff_teleop/twist_cmds")[-1][0]
+    end = min(command_times[-1], last_twist)
+    moving = [(t - offset, c) for t, c in replayed if command_times[0] <= t - offset <= end]
+    assert len(moving) > 0.8 * np.count_nonzero(command_times <= end)
     errors = []
     for bag_time, command in moving:
         # The recorded commands of the same moment, within the jitter of the two runs' timing.
@@ -91,7 +108,7 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
         if window.any():
             errors.append(np.abs(command_values[window] - command).max(axis=1).min())
     errors = np.array(errors)
-    assert len(errors) > 0.8 * len(commands)
+    assert len(errors) > 0.8 * np.count_nonzero(command_times <= end)
     assert np.percentile(errors, 95) < PERCENTILE_95_TOLERANCE, (
         f"95th percentile {np.percentile(errors, 95):.2e}"
     )

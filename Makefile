@@ -44,7 +44,8 @@ browser:
 	  echo "chromium is missing and cannot be installed here: the console's browser tests will fail"
 
 test: build browser
-	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m pytest -q test
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && \
+	  python -m pytest -q -n 2 --dist loadfile -m "not timing" test && python -m pytest -q -m timing test
 
 # `make demo URDF=path/to/robot.urdf EE_FRAME=tool0` runs it on a robot of one's own.
 EE_FRAME ?= ee

@@ -24,3 +24,27 @@ if "FF_CACHE_DIR" not in os.environ:
 
     os.environ["FF_CACHE_DIR"] = tempfile.mkdtemp(prefix="ff_test_cache_")
     atexit.register(shutil.rmtree, os.environ["FF_CACHE_DIR"], True)
+
+
+# Files whose tests bound latencies of node processes (stop within 310 ms, playback spacing within 8 ms,
+# tracking within 2 mm of a moving point): `make test` runs them after the rest, alone on the 2 cores, so
+# that a second pytest-xdist worker's load is not what they measure.
+TIMING_FILES = {
+    "test_faults_two_hosts.py",
+    "test_teleop_node.py",
+    "test_any_robot.py",
+    "test_bag_play.py",
+    "test_console.py",
+    "test_kinematics_node.py",
+    "test_sim_node.py",
+    "test_teleop_command_age.py",
+    "test_planner_crosscheck.py",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    import pytest
+
+    for item in items:
+        if item.path.name in TIMING_FILES:
+            item.add_marker(pytest.mark.timing)

@@ -56,7 +56,29 @@ class ChaserState:
     base_twist: np.ndarray
 
 
-class Simulation:
+class HeldCommand:
+    """The joint-rate command a plant holds, shared by the plants: validated when set (rad/s, in
+    robot.joint_names order; NaN or Inf refused), zero once older than ``config.command_timeout`` on the
+    plant's own ``time``."""
+
+    def command(self, joint_rates: np.ndarray) -> None:
+        """Set the joint-rate command (rad/s, robot.joint_names order) from now on."""
+        joint_rates = np.asarray(joint_rates, dtype=float)
+        if joint_rates.shape != (self.robot.n,):
+            raise ValueError(f"expected {self.robot.n} joint rates, got {joint_rates.size}")
+        if not np.all(np.isfinite(joint_rates)):
+            raise ValueError(f"joint rate command contains NaN or Inf: {joint_rates.tolist()}")
+        self._command = joint_rates.copy()
+        self._command_time = self.time
+
+    def held_command(self) -> np.ndarray:
+        """The command in force now: the last one, or zero once it is older than the command timeout."""
+        if self.time - self._command_time <= self.config.command_timeout:
+            return self._command
+        return np.zeros(self.robot.n)
+
+
+class Simulation(HeldCommand):
     """Chaser + target advanced in fixed steps; time is ``steps * dt`` whatever the wall clock does."""
 
     def __init__(
@@ -88,22 +110,8 @@ class Simulation:
         if target is not None:
             self.target = target
 
-    def command(self, joint_rates: np.ndarray) -> None:
-        """Set the joint-rate command (rad/s, robot.joint_names order) from now on."""
-        joint_rates = np.asarray(joint_rates, dtype=float)
-        if joint_rates.shape != (self.robot.n,):
-            raise ValueError(f"expected {self.robot.n} joint rates, got {joint_rates.size}")
-        if not np.all(np.isfinite(joint_rates)):
-            raise ValueError(f"joint rate command contains NaN or Inf: {joint_rates.tolist()}")
-        self._command = joint_rates.copy()
-        self._command_time = self.time
-
     def step(self, dt: float) -> None:
-        command = (
-            self._command
-            if self.time - self._command_time <= self.config.command_timeout
-            else np.zeros(self.robot.n)
-        )
+        command = self.held_command()
         robot, state = self.robot, self.state
         rates = plant_joint_rates(state.q, command, robot.lower, robot.upper, robot.velocity_limits, dt)
         q, base_pose = integrate(robot, state.q, state.base_pose, rates, dt, self.momentum)

@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from ff_kinematics.conventions import as_pose, as_scalar, as_vector
 from ff_kinematics.robot import FreeFloatingRobot
-from ff_kinematics.simulation import ChaserState, PlantConfig, plant_joint_rates
+from ff_kinematics.simulation import ChaserState, HeldCommand, PlantConfig, plant_joint_rates
 from ff_kinematics.target import TargetSatellite, TumblingTarget
 
 TIMESTEP = 0.002
@@ -165,7 +165,7 @@ class MujocoTarget:
         return rotation @ self.satellite.inertia @ self._data.qvel[self._qvel + 3 : self._qvel + 6]
 
 
-class MujocoSimulation:
+class MujocoSimulation(HeldCommand):
     """Chaser + target in MuJoCo, with :class:`ff_kinematics.simulation.Simulation`'s interface.
 
     >>> robot, satellite = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
@@ -236,16 +236,6 @@ class MujocoSimulation:
         self.state = ChaserState(q, base_pose, zero, twist)
         self._command = zero
 
-    def command(self, joint_rates: np.ndarray) -> None:
-        """Set the joint-rate command (rad/s, robot.joint_names order) from now on."""
-        joint_rates = np.asarray(joint_rates, dtype=float)
-        if joint_rates.shape != (self.robot.n,):
-            raise ValueError(f"expected {self.robot.n} joint rates, got {joint_rates.size}")
-        if not np.all(np.isfinite(joint_rates)):
-            raise ValueError(f"joint rate command contains NaN or Inf: {joint_rates.tolist()}")
-        self._command = joint_rates.copy()
-        self._command_time = self.time
-
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds in equal MuJoCo steps of at most :attr:`timestep`; each step saturates
         the held command and stops the joints on their limits as the kinematic plant does.
@@ -254,11 +244,7 @@ class MujocoSimulation:
         warning), the state before the call is restored and RuntimeError raised.
         """
         dt = as_scalar("dt", dt, positive=True)
-        command = (
-            self._command
-            if self.time - self._command_time <= self.config.command_timeout
-            else np.zeros(self.robot.n)
-        )
+        command = self.held_command()
         count = max(1, math.ceil(dt / self.timestep - 1e-9))
         h = dt / count
         model, data, robot = self.model, self.data, self.robot

@@ -27,8 +27,9 @@ if "FF_CACHE_DIR" not in os.environ:
 
 
 # Files whose tests bound latencies of node processes (stop within 310 ms, playback spacing within 8 ms,
-# tracking within 2 mm of a moving point): `make test` runs them after the rest, alone on the 2 cores, so
-# that a second pytest-xdist worker's load is not what they measure.
+# tracking within 2 mm of a moving point, a replay on the bag's clock matching its recording): `make test`
+# runs them after the rest, alone on the 2 cores, so that a second pytest-xdist worker's load is not what
+# they measure.
 TIMING_FILES = {
     "test_faults_two_hosts.py",
     "test_teleop_node.py",
@@ -39,6 +40,8 @@ TIMING_FILES = {
     "test_sim_node.py",
     "test_teleop_command_age.py",
     "test_planner_crosscheck.py",
+    "test_bag_reference.py",
+    "test_teleop_replay.py",
 }
 
 

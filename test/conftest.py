@@ -41,7 +41,6 @@ TIMING_FILES = {
     "test_teleop_command_age.py",
     "test_planner_crosscheck.py",
     "test_bag_reference.py",
-    "test_teleop_replay.py",
 }
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+import rclpy.parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -32,6 +33,7 @@ RATE_LIMIT = np.radians(5.0)
 # the wrong frame or mode, or without the null-space objectives, is off by a large fraction of the limit.
 TIME_WINDOW_NS = 25_000_000
 CLOCK_RATE = 1000.0  # Hz of /clock: ff_teleop's 100 Hz timer runs on it
+PLAY_RATE = 0.25
 MEDIAN_TOLERANCE = 0.01 * RATE_LIMIT
 PERCENTILE_95_TOLERANCE = 0.1 * RATE_LIMIT
 
@@ -47,16 +49,21 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
     command_values = np.array([m.data for _, m in commands])
     assert len(commands) > 300 and np.abs(command_values).max() > 0.5 * RATE_LIMIT  # the session moved
 
-    # The station switches ff_teleop to tracking just before its first twist (the session's ff_teleop was in
-    # jog mode, halted, until then): switched here one cycle before that twist's bag time.
-    switched_at = recorded("/ff_teleop/twist_cmds")[0][0] - 10_000_000
+    # The session's ff_teleop was halted in jog mode until the station's first twist arrived, and took up the
+    # tracking reference at that cycle: switched here at that twist's bag time.
+    switched_at = recorded("/ff_teleop/twist_cmds")[0][0]
     # On the bag's clock, as a replay must be: ff_teleop judges a twist's age by its stamp too.
     teleop = NodeProcess.ros_node("ff_teleop", "teleop_node", "-p", "use_sim_time:=true")
     teleop.wait_for_line("teleop ready")
     rclpy.init()
-    node = rclpy.create_node("teleop_replay_test")
+    # This node on the bag's clock too, so that the switch to tracking lands at the recorded bag time to
+    # within a /clock tick, and the playback at a quarter of real time makes the call's own latency a quarter
+    # as long in bag time (the docking point moves 0.35 mm per 10 ms of it: the reference's offset).
+    node = rclpy.create_node(
+        "teleop_replay_test", parameter_overrides=[rclpy.parameter.Parameter("use_sim_time", value=True)]
+    )
     replayed: list[tuple[int, np.ndarray]] = []
-    offsets: list[int] = []  # receive time - log time of replayed joint states: bag time -> now
+    offsets: list[int] = []  # receive time - log time of replayed joint states, both bag time
     recorded_stamps = {(m.header.stamp.sec, m.header.stamp.nanosec): t for t, m in joint_states}
     now = lambda: node.get_clock().now().nanoseconds  # noqa: E731
 
@@ -83,8 +90,9 @@ def test_replayed_session_reproduces_the_recorded_joint_commands():
 
     spin_until(node, set_mode.service_is_ready, what="/ff_teleop/set_mode")
     player = NodeProcess.ff(
-        "play", str(SESSION), "--topics", *INPUTS, "--wait-for-subscribers", "--clock", str(CLOCK_RATE)
-    )
+        "play", str(SESSION), "--topics", *INPUTS, "--wait-for-subscribers", "--clock", str(CLOCK_RATE),
+        "--rate", str(PLAY_RATE),
+    )  # fmt: skip
     try:
         spin_until(node, played_and_switched, timeout=120, what="the playback to end")
         assert switch and switch[0].done() and switch[0].result().success, "tracking mode was not entered"

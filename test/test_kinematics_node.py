@@ -289,7 +289,7 @@ def test_a_node_behind_its_inputs_still_pairs_every_joint_state_it_takes(bench):
             kinematics.process.send_signal(signal.SIGSTOP)
             time.sleep(0.2)  # the stall (the fault itself, not a synchronisation)
             kinematics.process.send_signal(signal.SIGCONT)
-            time.sleep(0.3)
+            time.sleep(0.3)  # running between two stalls (part of the fault pattern, as above)
         served = len(answers)
         spin_until(node, lambda: len(answers) > served + 10, timeout=30, what="J* after the stalls")
     finally:

@@ -41,3 +41,33 @@ def chromium():
             yield browser
         finally:
             browser.close()
+
+
+def console_page(context, suite):
+    """A new page of the console in a browser context, loaded and live (robot drawn, status shown)."""
+    page = context.new_page()
+    page.errors = []
+    page.requests = []
+    page.on("console", lambda m: page.errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: page.errors.append(str(e)))
+    page.on("requestfailed", lambda r: page.errors.append(f"failed: {r.url}"))
+    page.on("request", lambda r: page.requests.append(r.url))
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    page.goto(suite.url)
+    try:  # a set-up wait, not a bound: a loaded machine's software GL may take long to draw the first frames
+        page.wait_for_function("() => window.ffConsole && ffConsole.stats.sceneUpdates > 3", timeout=90000)
+    except PlaywrightTimeout:
+        seen = page.evaluate(
+            "() => window.ffConsole && { frames: ffConsole.stats.frames, scenes: ffConsole.stats.sceneUpdates,"
+            " lastSceneAt: ffConsole.ui.lastSceneAt, now: performance.now(), hidden: document.hidden }"
+        )
+        raise AssertionError(
+            f"the console page is not live after 90 s: {seen}, errors {page.errors}"
+        ) from None
+    page.wait_for_function(
+        "() => document.getElementById('status-code').textContent.match(/^[A-Z_]+$/)", timeout=10000
+    )
+    page.bring_to_front()
+    page.focus("#scene")
+    return page

@@ -43,9 +43,9 @@ browser:
 	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
 	  echo "chromium is missing and cannot be installed here: the console's browser tests will fail"
 
+# Both phases at once, the CPU-bound one at nice 19 beside the latency-bounding files (tools/run_tests.sh).
 test: build browser
-	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && \
-	  python -m pytest -q -n 2 --dist loadfile -m "not timing" test && python -m pytest -q -m timing test
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && tools/run_tests.sh
 
 # `make demo URDF=path/to/robot.urdf EE_FRAME=tool0` runs it on a robot of one's own.
 EE_FRAME ?= ee

@@ -271,11 +271,11 @@ def test_same_table_on_a_dask_cluster(local_sweep, tmp_path):
     logs = open(tmp_path / "dask.log", "w")
     scheduler = subprocess.Popen(
         [bin_dir / "dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-        stdout=logs, stderr=logs, start_new_session=True,
+        stdout=logs, stderr=logs, process_group=0,
     )  # fmt: skip
     worker = subprocess.Popen(
         [bin_dir / "dask", "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-        stdout=logs, stderr=logs, start_new_session=True,
+        stdout=logs, stderr=logs, process_group=0,
     )  # fmt: skip
     try:
         answer, _ = envelope(tmp_path, "dask", "--scheduler", address, cache=tmp_path / "dask-cache")
@@ -297,7 +297,7 @@ def test_killed_sweep_recomputes_only_the_missing_points(local_sweep, tmp_path):
     out.mkdir()
     command = [*TOOL, *SWEEP_ARGS, "--workers", "1", "--json", str(out / "e.json"), "--cache", str(cache)]
     sweep = subprocess.Popen(
-        [*command, "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        [*command, "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, process_group=0
     )
     wait_until(
         lambda: sweep.poll() is not None or list(cache.glob("*/*.json")),

@@ -325,3 +325,26 @@ def test_a_halt_for_a_stale_state_keeps_the_tracking_reference():
     c.set_paused(False)
     c.step(0.33)
     np.testing.assert_allclose(c.desired_pose[:3], ROBOT.ee_pose(Q, BASE)[:3], atol=1e-12)
+
+
+def test_tracking_aligns_the_target_to_the_joint_states_stamp():
+    """A target pose measured 50 ms before the joint positions (they arrive in either order) is carried
+    to their stamp by the target's twist: the step tracks the docking frame where it is when the arm was
+    measured — the closed-form spin — not where it was."""
+    pose, twist = spinning_target(spin_deg_s=40.0)
+    stamped, unstamped = controller(), controller()
+    for c, stamp in ((stamped, 0.05), (unstamped, None)):
+        c.update_joint_positions(Q, 0.0, stamp)
+        c.update_base_pose(BASE, 0.0)
+        c.update_target(pin.SE3ToXYZQUAT(pose(0.0)), twist, stamp=None if stamp is None else 0.0)
+        c.set_mode(Mode.TRACK)
+        c.hold_reference(pin.SE3ToXYZQUAT(TOOL_IN_TARGET))
+        c.update_command(np.zeros(6), "world", 0.0)
+        c.step(0.0)
+    on_target = pin.SE3ToXYZQUAT(pose(0.05) * TOOL_IN_TARGET)
+    np.testing.assert_allclose(stamped.desired_pose[:3], on_target[:3], atol=1e-9)
+    assert abs(stamped.desired_pose[3:] @ on_target[3:]) > 1 - 1e-12
+    # unstamped, the pose is taken as measured with the joints: the docking frame 50 ms behind
+    behind = pin.SE3ToXYZQUAT(pose(0.0) * TOOL_IN_TARGET)
+    np.testing.assert_allclose(unstamped.desired_pose[:3], behind[:3], atol=1e-9)
+    assert np.linalg.norm(on_target[:3] - behind[:3]) > 1e-3  # the test can tell the two apart

@@ -37,7 +37,7 @@ class MomentumSeries:
 def momentum_series(robot: FreeFloatingRobot, bag_dir: pathlib.Path) -> MomentumSeries:
     """Recompute momentum and CoM from the bag's joint states, base poses and base twists of equal stamps."""
     from ff_bag.messages import decoded_messages
-    from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array, twist_to_array
+    from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array, stamp_seconds, twist_to_array
 
     by_stamp: dict[str, dict] = {"/joint_states": {}, "/base_pose": {}, "/base_twist": {}}
     manipulability = []
@@ -45,7 +45,7 @@ def momentum_series(robot: FreeFloatingRobot, bag_dir: pathlib.Path) -> Momentum
         if topic == "/ff_kinematics/manipulability":
             manipulability.append((_log_time * 1e-9, message.data))
         else:
-            stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+            stamp = stamp_seconds(message.header.stamp)
             by_stamp[topic][stamp] = message
     stamps = sorted(
         set(by_stamp["/joint_states"]) & set(by_stamp["/base_pose"]) & set(by_stamp["/base_twist"])

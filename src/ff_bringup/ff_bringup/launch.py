@@ -329,8 +329,10 @@ class Launcher:
             waited_process = next(p for s, p, _ in self._running if s.name == waited)
             self._wait_for_line(waited, pattern, waited_process, f"process {spec.name} not started")
         self._lines[spec.name] = []
-        # A session of its own: a Ctrl-C in the terminal reaches only the launcher, which then
-        # stops the children in order instead of all of them racing each other.
+        # A process group of its own: a Ctrl-C in the terminal reaches only the launcher, which then
+        # stops the children in order instead of all of them racing each other. Not a session of its
+        # own: the kernel's autogroup scheduling gives each session an equal CPU share whatever its
+        # niceness, so a child in its own session would escape the launcher's nice level.
         process = subprocess.Popen(
             spec.command,
             stdout=subprocess.PIPE,
@@ -338,7 +340,7 @@ class Launcher:
             stdin=subprocess.DEVNULL,
             text=True,
             bufsize=1,
-            start_new_session=True,
+            process_group=0,
             env={**os.environ, "PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0"},
         )
         thread = threading.Thread(target=self._forward, args=(spec, process), daemon=True)

@@ -98,6 +98,11 @@ def joint_state_to_arrays(
     return positions, velocities
 
 
+def stamp_seconds(stamp) -> float:
+    """A builtin_interfaces/Time in seconds (0.0: an unstamped message)."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def joint_state_from_cdr(serialized: bytes, joint_count: int) -> JointState:
     """A JointState received serialized (a ``raw=True`` subscription), deserialized only if it names at most
     twice ``joint_count`` joints: the count is read from the CDR bytes first, so a 100,000-name message is

@@ -53,7 +53,14 @@ from ff_kinematics.conventions import as_pose, as_vector, brief
 from ff_kinematics.parameters import check_fields, parameter
 from ff_teleop.command_age import CommandAge, staleness, went_stale_at
 from ff_teleop.resolver import Resolution, Resolver, Status
-from ff_teleop.tracking import ZERO_TWIST, RelativeReference, rotate_twist, tracking_gain, twist_in_frame_axes
+from ff_teleop.tracking import (
+    ZERO_TWIST,
+    RelativeReference,
+    pose_after,
+    rotate_twist,
+    tracking_gain,
+    twist_in_frame_axes,
+)
 
 
 class Mode(enum.IntEnum):
@@ -147,6 +154,7 @@ class Controller:
         self.last_rates = np.zeros(self.robot.n)
         self._last_step: float | None = None
         self._q = self._base_pose = self._target_pose = self._target_twist = None
+        self._q_stamp = self._target_stamp = None
         self._q_time = self._base_time = -math.inf
         self._state_problem = {"joint_states": "", "base_pose": ""}
         # Per message: a valid target twist must not clear the problem of an invalid target pose.
@@ -162,9 +170,11 @@ class Controller:
         self._ramp_end: float | None = None  # while the rates ramp down: when they reach zero
 
     # ------------------------------------------------------------------------------------- inputs
-    def update_joint_positions(self, q, now: float) -> None:
-        """Joint positions (rad, ``robot.joint_names`` order) measured at ``now``."""
+    def update_joint_positions(self, q, now: float, stamp: float | None = None) -> None:
+        """Joint positions (rad, ``robot.joint_names`` order) received at ``now``; ``stamp``: when the plant
+        measured them (its clock, as the target pose's ``stamp``), which tracking aligns the target to."""
         self._q = None
+        self._q_stamp = stamp
         try:
             self._q = as_vector("joint positions", q, self.robot.n)
             self._state_problem["joint_states"] = ""
@@ -184,9 +194,11 @@ class Controller:
             raise
         self._base_time = now
 
-    def update_target(self, pose=None, twist=None) -> None:
-        """Target pose (world) and/or twist (its origin's velocity and angular velocity, world axes)."""
+    def update_target(self, pose=None, twist=None, stamp: float | None = None) -> None:
+        """Target pose (world) and/or twist (its origin's velocity and angular velocity, world axes);
+        ``stamp``: when the pose was measured (the joint positions' clock)."""
         if pose is not None:
+            self._target_stamp = stamp
             try:
                 self._target_pose = None
                 self._target_pose = as_pose("target_pose", pose)
@@ -298,13 +310,30 @@ class Controller:
             if self._target_pose is None or self._target_twist is None:
                 reason = self._target_problem or "target_pose / target_twist missing"
                 return self._halted(resolver.at_rest(Status.COMMAND_STALE, reason))
-            result = self.tracking_step(q, base_pose, self._target_pose, self._target_twist, twist, dt)
+            result = self.tracking_step(
+                q, base_pose, self.target_at_joint_state(), self._target_twist, twist, dt
+            )
             if age.reason:
                 result.detail = "; ".join(filter(None, (f"{NO_CORRECTION} ({age.reason})", result.detail)))
             return result
         if self._target_problem:  # the distance barrier needs the target: do not jog without it
             return self._halted(resolver.at_rest(Status.COMMAND_STALE, self._target_problem))
         return resolver.resolve(q, base_pose, twist, self._target_pose)
+
+    def target_at_joint_state(self) -> np.ndarray:
+        """The target pose when the joint positions were measured: the newest pose carried over the gap
+        between their stamps by the target's twist (:func:`~ff_teleop.tracking.pose_after`). The plant
+        publishes both each step, but they arrive in either order: paired as received, a step computed
+        between the two arrivals, or on a backlog after a stall, would put the docking point one or
+        several steps off the arm. Unstamped, or further apart than ``state_timeout``: the pose as is."""
+        gap = (
+            None
+            if self._q_stamp is None or self._target_stamp is None
+            else self._q_stamp - self._target_stamp
+        )
+        if gap is None or gap == 0.0 or abs(gap) > self.config.state_timeout:
+            return self._target_pose
+        return pose_after(self._target_pose, self._target_twist, gap)
 
     def next_deadline(self, now: float) -> float | None:
         """The earliest time after ``now`` at which a step's outcome changes with time alone — the state or

@@ -98,6 +98,20 @@ def tracking_gain(gain) -> np.ndarray:
     return array
 
 
+def pose_after(pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
+    """The pose ``dt`` s later of a frame moving with ``twist`` held constant (its origin's velocity and its
+    angular velocity, world axes): the origin moves by ``v dt`` and the axes turn by ``exp(ω dt)``; first
+    order in the origin's acceleration (``ω × v``), e.g. 1e-5 m for a 0.4 m arm at 4 deg/s over 0.1 s.
+
+    >>> pose_after(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), np.array([0.01, 0, 0, 0, 0, 0.1]), 2.0).round(4)
+    array([0.02  , 0.    , 0.    , 0.    , 0.    , 0.0998, 0.995 ])
+    """
+    later = pose_to_se3(pose)
+    later.translation = later.translation + np.asarray(twist[:3]) * dt
+    later.rotation = pin.exp3(np.asarray(twist[3:]) * dt) @ later.rotation
+    return se3_to_pose(later)
+
+
 def transfer_twist(twist: np.ndarray, from_point: np.ndarray, to_point: np.ndarray) -> np.ndarray:
     """Twist of a rigid body re-expressed at another of its points, paper eq. (7).
 

@@ -51,7 +51,13 @@ from ff_kinematics.sources import RobotSource, TargetSource
 from ff_msgs.action import Optimize
 from ff_msgs.msg import TeleopStatus
 from ff_msgs.srv import ResetSimulation, SetTeleopMode
-from ff_msgs_py.convert import array_to_twist, joint_state_to_arrays, pose_to_array, twist_to_array
+from ff_msgs_py.convert import (
+    array_to_twist,
+    joint_state_to_arrays,
+    pose_to_array,
+    stamp_seconds,
+    twist_to_array,
+)
 
 STATUS_NAMES = {
     value: name
@@ -117,10 +123,6 @@ MODES = {"jog": SetTeleopMode.Request.MODE_JOG, "track": SetTeleopMode.Request.M
 
 def web_root() -> Path:
     return Path(get_package_share_directory("ff_console")) / "web"
-
-
-def stamp_seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class ConsoleNode(Node):

@@ -142,13 +142,15 @@ class RegionsJob:
         self.poll = node.create_timer(POLL_PERIOD, self._on_poll)
         self.directory = tempfile.TemporaryDirectory(prefix="ff_regions_")
         self.path = Path(self.directory.name) / "regions.json"
-        # Its own session: a terminal's Ctrl-C stops the node, which then stops the child (cancel).
+        # Its own process group: a terminal's Ctrl-C stops the node, which then stops the child (cancel).
+        # Not its own session: autogroup scheduling would give that an equal CPU share despite the idle
+        # policy below.
         self.process = subprocess.Popen(
             [*command, str(self.path)],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
-            start_new_session=True,
+            process_group=0,
         )
         try:
             os.setpriority(os.PRIO_PROCESS, self.process.pid, REGIONS_NICENESS)

@@ -20,7 +20,13 @@ from ff_kinematics.nodes.node_tools import ReasonLog, declare_configs, run_node
 from ff_kinematics.parameters import check_fields, parameter
 from ff_kinematics.sources import RobotSource, TargetSource
 from ff_msgs.srv import SetTeleopMode
-from ff_msgs_py.convert import array_to_twist, joint_positions_to_array, pose_to_array, twist_to_array
+from ff_msgs_py.convert import (
+    array_to_twist,
+    joint_positions_to_array,
+    pose_to_array,
+    stamp_seconds,
+    twist_to_array,
+)
 from ff_teleop import docking_frame
 from ff_teleop.command_age import staleness
 from ff_teleop.nodes.qos import OPERATOR_LINK_QOS
@@ -92,7 +98,7 @@ class OperatorStation(Node):
     def on_joint_state(self, message: JointState) -> None:
         self.q = joint_positions_to_array(message, self.robot.joint_names)
         self.view_arrival = self.get_clock().now().nanoseconds * 1e-9
-        self.view_stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        self.view_stamp = stamp_seconds(message.header.stamp)
 
     def on_tick(self) -> None:
         if any(value is None for value in (self.q, self.base_pose, self.target_pose, self.target_twist)):

@@ -7,7 +7,7 @@ the status's distance to them, are read from ``singular_regions_file`` (``ff reg
 computed at start by the library in a child process (shared with kinematics_node through the library's
 cache). It publishes ``joint_velocity_commands`` (std_msgs/Float64MultiArray, robot.joint_names order)
 and ``~/status`` (ff_msgs/TeleopStatus; in tracking mode also ``~/desired_pose``, geometry_msgs/PoseStamped:
-the reference (13) drives the end-effector to) the moment a twist arrives (and, in tracking mode, new joint
+the reference (13) drives the end-effector to, stamped as the joint state it was computed for) the moment a twist arrives (and, in tracking mode, new joint
 states), at most ``max_command_rate`` times a second, and at least every 1/``publish_rate`` s (the
 watchdog that applies the timeouts and the stop ramp when nothing arrives). ``~/joint_rate_limits``
 (sensor_msgs/JointState, transient local, once at start: ``velocity`` holds the rate limit enforced on
@@ -45,6 +45,7 @@ from ff_msgs_py.convert import (
     joint_positions_to_array,
     joint_state_from_cdr,
     pose_to_array,
+    stamp_seconds,
     twist_to_array,
 )
 from ff_teleop import COMMAND_FRAMES, ControllerConfig, Mode, Resolution, Resolver, ResolverConfig
@@ -107,6 +108,7 @@ class TeleopNode(Node):
         )
         self.status_pub = self.create_publisher(TeleopStatus, "~/status", RECORDABLE_DEPTH)
         self.desired_pub = self.create_publisher(PoseStamped, "~/desired_pose", RECORDABLE_DEPTH)
+        self.joint_state_stamp = Time().to_msg()  # of the newest joint state accepted
         self.rate_limits_pub = self.create_publisher(JointState, "~/joint_rate_limits", LATCHED_QOS)
         limits = JointState(name=list(self.robot.joint_names))
         limits.velocity = self.controller.resolver.rate_limits.tolist()
@@ -148,7 +150,7 @@ class TeleopNode(Node):
     # ------------------------------------------------------------------------------------ inputs
     def on_twist_stamped(self, message: TwistStamped) -> None:
         stamp = message.header.stamp
-        self.accept_command(message.twist, message.header.frame_id, stamp, stamp.sec + stamp.nanosec * 1e-9)
+        self.accept_command(message.twist, message.header.frame_id, stamp, stamp_seconds(stamp))
 
     def on_twist_unstamped(self, message: Twist, info: dict) -> None:
         # No header: the DDS source timestamp (the sender's clock when it published) is the stamp judged.
@@ -176,8 +178,11 @@ class TeleopNode(Node):
         try:
             message = joint_state_from_cdr(serialized, self.robot.n)
             self.controller.update_joint_positions(
-                joint_positions_to_array(message, self.robot.joint_names), self.now()
+                joint_positions_to_array(message, self.robot.joint_names),
+                self.now(),
+                stamp_seconds(message.header.stamp) or None,
             )
+            self.joint_state_stamp = message.header.stamp
         except ValueError as error:
             self.reject(f"joint_states rejected: {error}")
         if self.controller.mode is Mode.TRACK:  # the docking frame moved: a new tracking step is due
@@ -197,7 +202,7 @@ class TeleopNode(Node):
             self.reject(f"target_pose rejected: {error}")
             return
         try:
-            self.controller.update_target(pose=pose)
+            self.controller.update_target(pose=pose, stamp=stamp_seconds(message.header.stamp) or None)
         except ValueError as error:
             self.reject(f"target_pose rejected: {error}")
 
@@ -265,7 +270,11 @@ class TeleopNode(Node):
         self.publish_status(now, result)
         if self.controller.desired_pose is not None:  # tracking: where (13) drives the end-effector
             desired = PoseStamped(pose=array_to_pose(self.controller.desired_pose))
-            desired.header.stamp, desired.header.frame_id = now.to_msg(), self.settings.world_frame
+            # stamped as the joint state the step aligned the target to: a viewer pairs it with the target
+            # pose of that time, not a newer one
+            stamp = self.joint_state_stamp
+            desired.header.stamp = stamp if stamp_seconds(stamp) else now.to_msg()
+            desired.header.frame_id = self.settings.world_frame
             self.desired_pub.publish(desired)
         self.last_publish = now.nanoseconds * 1e-9
         self.watchdog.reset()

@@ -1,5 +1,10 @@
 """The teleop controller: what ff_teleop does with its inputs each time a command is due, without ROS.
 
+A stamped command takes effect when it is due (:func:`ff_teleop.command_age.due_at`): on arrival, or over
+a link with an ``expected_link_delay`` at its stamp plus that delay — until then it waits, in stamp order,
+and the command in effect goes on; so each command drives the arm for the interval it was sent for, on the
+sender's clock, and one that arrives late drives it for less, never longer.
+
 It keeps the latest inputs (joint positions, base pose, target pose and twist, the operator's command,
 each with the time it arrived on the caller's clock, in seconds) and turns them into joint rates and a
 status by one safety precedence, most severe first:
@@ -9,9 +14,10 @@ status by one safety precedence, most severe first:
    state is unknown (``COMMAND_STALE``, the detail says which);
 3. the last command invalid (NaN/Inf, unknown frame) → zero rates; it never reaches a joint
    (``INVALID_COMMAND``);
-4. no command, or the last one older than ``incoming_command_timeout`` by its arrival or by the time it
-   was sent (its stamp on the sender's clock plus ``command_clock_offset``: a twist resent by DDS after a
-   partition, or queued while a process was frozen, arrives now but is old; :mod:`ff_teleop.command_age`)
+4. no command, or the last one older than ``incoming_command_timeout`` by its arrival (when it took
+   effect) or older than ``expected_link_delay + incoming_command_timeout`` by the time it was sent (its
+   stamp on the sender's clock plus ``command_clock_offset``: a twist resent by DDS after a partition, or
+   queued while a process was frozen, arrives now but is old; :mod:`ff_teleop.command_age`)
    → in jog mode the last rates ramp linearly to zero over ``stop_time``, from when it went stale
    (``COMMAND_STALE``); in tracking mode the command is dropped and the operator's correction is zero: the
    on-board loop goes on holding the docking point while the states are fresh (a silent link holds the
@@ -43,15 +49,17 @@ Worked example (jog at 1 cm/s along world x; the state is 0.2 s old at the last 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import enum
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from ff_kinematics.conventions import as_pose, as_vector, brief
 from ff_kinematics.parameters import check_fields, parameter
-from ff_teleop.command_age import CommandAge, staleness, went_stale_at
+from ff_teleop.command_age import CommandAge, due_at, staleness, went_stale_at
 from ff_teleop.resolver import Resolution, Resolver, Status
 from ff_teleop.tracking import ZERO_TWIST, RelativeReference, rotate_twist, tracking_gain, twist_in_frame_axes
 
@@ -69,6 +77,20 @@ MODES = {"jog": Mode.JOG, "track": Mode.TRACK}
 NO_CORRECTION = "no operator correction, the tool held on the target's frame"
 """How a tracking status's detail starts while no fresh command corrects the reference (not a warning)."""
 COMMAND_FRAMES = ("world", "ee")
+MAX_WAITING = 20_000
+"""Most commands waiting to take effect (10 s of a 2 kHz sender); past it the oldest waiting one is
+dropped: memory stays bounded whatever a sender does."""
+
+
+class _Waiting(NamedTuple):
+    """A valid command received, not yet in effect."""
+
+    due: float
+    arrival: float
+    sent: float | None
+    twist: np.ndarray
+    frame: str
+    tag: object
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +101,16 @@ class ControllerConfig:
         0.1,
         "age after which an operator command is stale, by its arrival and by its stamp (at most 10 s: the "
         "arm must not move on an old command for longer)",
+        unit="s",
+        minimum=0.0,
+        maximum=10.0,
+    )
+    expected_link_delay: float = parameter(
+        0.0,
+        "the one-way delay the operator-to-robot link is expected to have: a command is fresh while its "
+        "stamp is within expected_link_delay + incoming_command_timeout old, and takes effect at its stamp "
+        "plus this delay (0: on arrival, a LAN; at most 10 s: a ground-orbit link's one-way delay is "
+        "0.3-3.5 s, and no command older than 20 s may ever move the arm)",
         unit="s",
         minimum=0.0,
         maximum=10.0,
@@ -153,8 +185,11 @@ class Controller:
         self._target_problems = {"target_pose": "", "target_twist": ""}
         self._twist = None
         self._frame = "world"
-        self._command_time: float | None = None
+        self._command_time: float | None = None  # when the command in effect took effect
         self._command_sent: float | None = None
+        self.command_tag = None
+        """The ``tag`` given with the command in effect (e.g. its message's stamp; None: none)."""
+        self._waiting: list[_Waiting] = []  # received, not due yet; in order of due time
         self.command_problem = ""
         """Why the last command was rejected (empty: it was valid)."""
         self._stale_since: float | None = None
@@ -212,24 +247,77 @@ class Controller:
         valid one, so tracking and the distance barrier halt (COMMAND_STALE, saying why)."""
         self._target_pose, self._target_problems["target_pose"] = None, f"target invalid: {reason}"
 
-    def update_command(self, twist, frame: str, now: float, sent: float | None = None) -> None:
+    def update_command(
+        self, twist, frame: str, now: float, sent: float | None = None, tag: object = None
+    ) -> None:
         """The operator's twist ``[v; ω]`` (m/s, rad/s) in ``frame`` axes ("world" or "ee"), received at
         ``now`` and sent at ``sent`` (s on the sender's clock: its stamp; None: judged by arrival alone).
-        An invalid one (NaN/Inf, wrong size, unknown frame) raises ValueError and makes every step
-        INVALID_COMMAND until a valid command arrives (:attr:`command_problem` says why)."""
+        It takes effect at once, or over a link with an ``expected_link_delay`` when it is due (its stamp
+        plus that delay; :func:`~ff_teleop.command_age.due_at`). ``tag`` comes back as
+        :attr:`command_tag` while it is in effect. An invalid one (NaN/Inf, wrong size, unknown frame)
+        raises ValueError and makes every step INVALID_COMMAND at once, until a valid command arrives
+        (:attr:`command_problem` says why); the commands waiting are dropped. One stamped before the
+        command in effect is dropped (it arrived out of order; the operator already replaced it)."""
         try:
             if frame not in COMMAND_FRAMES:
                 raise ValueError(f"unknown frame {brief(frame)}: give {' or '.join(COMMAND_FRAMES)}")
             twist = as_vector("twist", twist, 6)
         except ValueError as error:
-            self.reject_command(str(error), now)
+            self.reject_command(str(error), now, tag)
             raise
-        self._command_time, self._twist, self._frame, self.command_problem = now, twist, frame, ""
-        self._command_sent = sent
+        config = self.config
+        if self._superseded(sent, now):
+            return
+        due = due_at(
+            now,
+            sent,
+            config.incoming_command_timeout,
+            config.command_clock_offset,
+            config.expected_link_delay,
+        )
+        waiting = _Waiting(due, now, sent, twist, frame, tag)
+        if due <= now and not self._waiting:
+            self._take_effect(waiting)
+            return
+        if len(self._waiting) >= MAX_WAITING:
+            del self._waiting[0]
+        bisect.insort(self._waiting, waiting, key=lambda entry: entry.due)
+        self._take_due(now)
 
-    def reject_command(self, reason: str, now: float) -> None:
-        """A command that could not be read (e.g. NaN in the message): INVALID_COMMAND until a valid one."""
+    def _superseded(self, sent: float | None, now: float) -> bool:
+        """A command stamped before the one in effect, while that one is fresh by its stamp, arrived out
+        of order: the operator already replaced it, so it is dropped (a stale one in effect is replaced,
+        so that a sender whose clock jumped back gets its reason)."""
+        if sent is None or self._command_sent is None or sent >= self._command_sent:
+            return False
+        config = self.config
+        since = now - (self._command_sent + config.command_clock_offset)
+        return since <= config.expected_link_delay + config.incoming_command_timeout
+
+    def _take_due(self, now: float) -> None:
+        """The newest-stamped of the commands due by ``now`` takes effect (those it passes over would have
+        been in effect for less than a step: they merge into it, as twists faster than a step do)."""
+        count = bisect.bisect_right(self._waiting, now, key=lambda entry: entry.due)
+        if count:
+            due = self._waiting[:count]
+            del self._waiting[:count]
+            self._take_effect(max(due, key=lambda entry: -math.inf if entry.sent is None else entry.sent))
+
+    def _take_effect(self, command: _Waiting) -> None:
+        self._command_time, self._command_sent = command.due, command.sent
+        self._twist, self._frame, self.command_tag, self.command_problem = (
+            command.twist,
+            command.frame,
+            command.tag,
+            "",
+        )
+
+    def reject_command(self, reason: str, now: float, tag: object = None) -> None:
+        """A command that could not be read (e.g. NaN in the message): INVALID_COMMAND until a valid one;
+        the commands waiting to take effect are dropped (sent before it, they must not end the halt)."""
         self._command_time, self._twist, self.command_problem = now, None, f"command rejected: {reason}"
+        self.command_tag = tag
+        self._waiting.clear()
 
     def set_mode(self, mode: Mode) -> None:
         """Switch jog/track; tracking needs a target pose and twist. The reference restarts on the
@@ -263,6 +351,7 @@ class Controller:
         """The joint rates and status due at ``now`` (s, the inputs' clock), by the safety precedence."""
         self._ramp_end = None
         self.desired_pose = None
+        self._take_due(now)
         elapsed = 0.0 if self._last_step is None else now - self._last_step
         result = self._cycle(now, min(max(elapsed, 0.0), self.config.max_reference_step))
         self.last_rates = result.joint_rates
@@ -285,6 +374,7 @@ class Controller:
             self._command_sent,
             config.incoming_command_timeout,
             config.command_clock_offset,
+            config.expected_link_delay,
         )
         if age.reason and self.mode is not Mode.TRACK:
             return self._coasting(now, age)
@@ -309,7 +399,8 @@ class Controller:
     def next_deadline(self, now: float) -> float | None:
         """The earliest time after ``now`` at which a step's outcome changes with time alone — the state or
         the command going stale, a stop ramp ending — so that a caller stepping on a clock steps then and
-        each timeout acts when it expires, not up to a cycle later. None: nothing is pending."""
+        each timeout acts when it expires, not up to a cycle later, and each command waiting for its due
+        time takes effect then. None: nothing is pending."""
         config, deadlines = self.config, []
         if self._q is not None and self._base_pose is not None:
             deadlines.append(min(self._q_time, self._base_time) + config.state_timeout)
@@ -317,8 +408,13 @@ class Controller:
             deadlines.append(self._command_time + config.incoming_command_timeout)
             if self._command_sent is not None:
                 deadlines.append(
-                    self._command_sent + config.command_clock_offset + config.incoming_command_timeout
+                    self._command_sent
+                    + config.command_clock_offset
+                    + config.expected_link_delay
+                    + config.incoming_command_timeout
                 )
+        if self._waiting:
+            deadlines.append(self._waiting[0].due)
         if self._ramp_end is not None:
             deadlines.append(self._ramp_end)
         pending = [deadline for deadline in deadlines if deadline > now]

@@ -96,7 +96,6 @@ class TeleopNode(Node):
             self.robot.ee_frame: "ee",
             "ee": "ee",
         }
-        self.command_stamp = None  # header stamp of the latest command (receive time if unstamped)
         self.reject = ReasonLog(self.get_logger().warning, settings.log_throttle_period)
         self.region_distance = None  # SingularRegionDistance once the regions are known
         self.last_publish = -math.inf
@@ -155,17 +154,19 @@ class TeleopNode(Node):
         self.accept_command(message, self.settings.unstamped_frame, sent=info["source_timestamp"] * 1e-9)
 
     def accept_command(self, twist: Twist, frame: str, stamp=None, sent: float | None = None) -> None:
-        """``stamp``: the header stamp the status reports (None: the arrival); ``sent``: the same in s on
-        the sender's clock, by which the Controller judges the command's age as well as by its arrival."""
+        """``stamp``: the header stamp the status reports while the command is in effect (None: the
+        arrival); ``sent``: the same in s on the sender's clock, by which the Controller judges the
+        command's age as well as by its arrival, and over a delayed link when it takes effect."""
         now = self.now()
-        self.command_stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
+        stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         try:
             twist = twist_to_array(twist)
         except ValueError as error:
-            self.controller.reject_command(str(error), now)
+            self.controller.reject_command(str(error), now, stamp)
         else:
             try:
-                self.controller.update_command(twist, self.command_frames.get(frame, frame), now, sent)
+                frame = self.command_frames.get(frame, frame)
+                self.controller.update_command(twist, frame, now, sent, tag=stamp)
             except ValueError:
                 pass  # the controller keeps the reason: every step is INVALID_COMMAND until a valid one
         if self.controller.command_problem:
@@ -310,8 +311,8 @@ class TeleopNode(Node):
             singular_region_distance=self.singular_region_distance(),
             locked_joints=list(result.locked_joints),
         )
-        if self.command_stamp is not None:
-            status.command_stamp = self.command_stamp
+        if self.controller.command_tag is not None:  # the stamp of the command in effect
+            status.command_stamp = self.controller.command_tag
         status.header.stamp = now.to_msg()
         self.status_pub.publish(status)
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>ff_bringup</name>
   <version>0.1.0</version>
-  <description>Bring-up of the ff free-floating tele-operation suite: the ff command (launch, record, play, bag, optimize, regions), the YAML launcher, the launch files and the demos.</description>
+  <description>Bring-up of the ff free-floating tele-operation suite: the ff command (launch, record, play, bag, optimize, regions, link), the YAML launcher, the launch files and the demos.</description>
   <maintainer email="ff-dev@example.com">ff developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -19,6 +19,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -163,3 +163,102 @@ def test_bad_link_delays_stop_the_node_with_the_reason(value, why):
     [(code, output, _)] = json.loads(run.stdout)
     reason = one_line_refusal(code, output)
     assert "expected_link_delay" in reason and "Min: 0.0, Max: 10.0" in reason and why in reason, reason
+
+
+def test_across_ff_link_a_twist_0_6_s_on_the_way_moves_the_arm_and_one_stamped_2_s_ago_does_not():
+    """teleop_node (expected_link_delay 0.6) in the robot's domain, twists from the operator's through
+    ``ff link`` (uplink 0.6 s): the arm is commanded by twists 0.6 s old — the status names them, no
+    warning — and twists stamped 1.4 s before they were sent (2 s old on arrival) leave it stale."""
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import PoseStamped, TwistStamped
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from ff_msgs.msg import TeleopStatus
+    from ff_msgs_py.convert import array_to_pose, array_to_twist
+    from ros_helpers import NodeProcess, running
+
+    operator_domain = int(os.environ["ROS_DOMAIN_ID"])
+    robot_domain = operator_domain % 232 + 1
+    bridge = NodeProcess.ff(
+        "link", "--operator-domain", str(operator_domain), "--robot-domain", str(robot_domain),
+        "--uplink-delay", "0.6", "--discovery-period", "0.1",
+    )  # fmt: skip
+    teleop = NodeProcess.ros_node(
+        "ff_teleop", "teleop_node", "-p", "expected_link_delay:=0.6", "-p", "singular_regions:=false",
+        env={"ROS_DOMAIN_ID": str(robot_domain)},
+    )  # fmt: skip
+    with running(bridge), running(teleop):
+        bridge.wait_for_line("ff link ready")
+        teleop.wait_for_line("teleop ready")
+        contexts, nodes = [Context(), Context()], []
+        for context, domain, name in zip(
+            contexts, (operator_domain, robot_domain), ("operator", "robot"), strict=True
+        ):
+            rclpy.init(context=context, domain_id=domain)
+            nodes.append(rclpy.create_node(f"link_delay_{name}", context=context))
+        try:
+            operator, robot = nodes
+            twists = operator.create_publisher(TwistStamped, "/ff_teleop/twist_cmds", 10)
+            joints = robot.create_publisher(JointState, "joint_states", 10)
+            base = robot.create_publisher(PoseStamped, "base_pose", 10)
+            statuses: list[TeleopStatus] = []
+            robot.create_subscription(TeleopStatus, "/ff_teleop/status", statuses.append, 1000)
+            executors = [SingleThreadedExecutor(context=c) for c in contexts]
+            for node, executor in zip(nodes, executors, strict=True):
+                executor.add_node(node)
+            sent: set[tuple[int, int]] = set()
+
+            def publish(stamp_lag: float) -> None:
+                now = robot.get_clock().now()
+                state = JointState(name=list(ROBOT.joint_names), position=[float(x) for x in Q])
+                state.header.stamp = now.to_msg()
+                joints.publish(state)
+                pose = PoseStamped(pose=array_to_pose(BASE))
+                pose.header.stamp, pose.header.frame_id = now.to_msg(), "world"
+                base.publish(pose)
+                twist = TwistStamped(twist=array_to_twist(TWIST))
+                stamp = rclpy.time.Time(nanoseconds=now.nanoseconds - int(stamp_lag * 1e9)).to_msg()
+                twist.header.stamp, twist.header.frame_id = stamp, "world"
+                twists.publish(twist)
+                sent.add((stamp.sec, stamp.nanosec))
+
+            def commanding(stamp_lag: float, until, timeout: float, what: str) -> None:
+                deadline, next_at = time.monotonic() + timeout, 0.0
+                while not until():
+                    assert time.monotonic() < deadline, f"timed out: {what}\n{''.join(bridge.lines[-20:])}"
+                    if time.monotonic() >= next_at:
+                        publish(stamp_lag)
+                        next_at = time.monotonic() + 0.01
+                    for executor in executors:
+                        executor.spin_once(timeout_sec=0.002)
+
+            def applied(status: TeleopStatus) -> bool:
+                return status.code == TeleopStatus.NO_WARNING and (
+                    (status.command_stamp.sec, status.command_stamp.nanosec) in sent
+                )
+
+            commanding(0.0, lambda: sum(map(applied, statuses)) >= 50, 60, "50 statuses of applied twists")
+            ages = [
+                (s.header.stamp.sec - s.command_stamp.sec)
+                + (s.header.stamp.nanosec - s.command_stamp.nanosec) * 1e-9
+                for s in statuses
+                if applied(s)
+            ]
+            assert min(ages) >= 0.6 - 1e-3 and np.median(ages) < 0.7, (min(ages), np.median(ages))
+            statuses.clear()
+
+            def stale_by_stamp() -> bool:
+                return sum("stamped 2.0" in s.text for s in statuses) >= 20
+
+            commanding(1.4, stale_by_stamp, 30, "statuses of twists stamped 2 s before")
+            late = [s for s in statuses if "stamped 2.0" in s.text]
+            assert all(s.code == TeleopStatus.COMMAND_STALE for s in late)
+        finally:
+            for node in nodes:
+                node.destroy_node()
+            for context in contexts:
+                context.try_shutdown()

@@ -103,8 +103,13 @@ def test_the_predicted_present_lands_on_the_truth_and_the_delayed_telemetry_does
         Resolver(ROBOT, target=SATELLITE), SATELLITE, ControllerConfig(expected_link_delay=DELAY)
     )
     sent_by_now = [c for c in commands if c.sent <= NOW]  # the ground knows what it sent, not more
-    for until in (NOW, NOW + DELAY):
-        predicted = predictor.predict(telemetry, sent_by_now, until, mode=mode, reference=reference)
+    path = predictor.predict_at(telemetry, sent_by_now, [NOW, NOW + DELAY], mode=mode, reference=reference)
+    np.testing.assert_allclose(  # one propagation through both times, or one to the second: the same
+        path[1].ee_pose,
+        predictor.predict(telemetry, sent_by_now, NOW + DELAY, mode=mode, reference=reference).ee_pose,
+        atol=1e-6,
+    )
+    for until, predicted in zip((NOW, NOW + DELAY), path, strict=True):
         _, q_true, base_true, pose_true, _, _ = state_at(states, until)
         truth_telemetry = Telemetry(until, q_true, base_true, pose_true, twist)
         position, angle = predictor.error(predicted, truth_telemetry)
@@ -131,5 +136,6 @@ def test_with_no_command_sent_the_prediction_is_the_idle_loop():
     assert predicted.status == "COMMAND_STALE" and not np.any(predicted.joint_rates)
     np.testing.assert_array_equal(predicted.q, Q)
     assert np.linalg.norm(predicted.target_pose[3:] - pose[3:]) > 0.01
-    with pytest.raises(ValueError, match="until must be within 0 and 30 s"):
-        predictor.predict(Telemetry(0.0, Q, BASE, pose, twist), [], 31.0)
+    for times in ([31.0], [1.0, 0.5], [-0.1]):
+        with pytest.raises(ValueError, match="until must be within 0 and 30 s"):
+            predictor.predict_at(Telemetry(0.0, Q, BASE, pose, twist), [], times)

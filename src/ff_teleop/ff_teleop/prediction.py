@@ -148,12 +148,25 @@ class Predictor:
         ``~/desired_pose`` relative to the target pose of the same stamp; None: where the tool is) and
         ``paused``: the on-board loop's state at the telemetry's time.
         """
-        until = as_scalar("until", until)
-        horizon = until - telemetry.time
-        if not 0.0 <= horizon <= MAX_HORIZON:
-            raise ValueError(
-                f"until must be within 0 and {MAX_HORIZON:g} s after the telemetry, got {horizon:.3f} s"
-            )
+        return self.predict_at(telemetry, commands, [until], mode, reference, paused)[0]
+
+    def predict_at(
+        self,
+        telemetry: Telemetry,
+        commands,
+        times,
+        mode: Mode = Mode.JOG,
+        reference=None,
+        paused: bool = False,
+    ) -> list[Prediction]:
+        """:meth:`predict` at each of ``times`` (increasing), in one propagation."""
+        times = [as_scalar("until", t) for t in times]
+        for earlier, later in zip([telemetry.time, *times], times, strict=False):
+            if not (later >= earlier and later - telemetry.time <= MAX_HORIZON):
+                raise ValueError(
+                    f"until must be within 0 and {MAX_HORIZON:g} s after the telemetry, and times increasing; "
+                    f"got {later - telemetry.time:.3f} s"
+                )
         controller = Controller(self.resolver, self.config)
         target = self.target_at(telemetry)
         q, base_pose = telemetry.q.copy(), telemetry.base_pose.copy()
@@ -165,37 +178,41 @@ class Predictor:
         arrivals = sorted((c.sent + self.uplink_delay, i, c) for i, c in enumerate(commands))
         pending = iter(arrivals)
         upcoming = next(pending, None)
-        steps = max(1, int(np.ceil(horizon / self.step - 1e-9)))
-        dt = horizon / steps
-        result = None
-        for k in range(steps + 1):
-            t = telemetry.time + k * dt
-            while upcoming is not None and upcoming[0] <= t + 1e-12:
-                arrival, _, command = upcoming
-                try:
-                    controller.update_command(command.twist, command.frame, arrival, command.sent)
-                except ValueError:
-                    pass  # the on-board loop halts on it too (INVALID_COMMAND): so does the twin
-                upcoming = next(pending, None)
-            controller.update_joint_positions(q, t)
-            controller.update_base_pose(base_pose, t)
-            controller.update_target(target.pose(), target.twist())
-            result = controller.step(t)
-            if k == steps:
-                break
-            q, base_pose = integrate(self.robot, q, base_pose, result.joint_rates, dt, self.momentum)
-            target.step(dt)
-        return Prediction(
-            time=until,
-            telemetry_time=telemetry.time,
-            q=q,
-            base_pose=base_pose,
-            target_pose=target.pose(),
-            target_twist=target.twist(),
-            ee_pose=self.robot.ee_pose(q, base_pose),
-            joint_rates=result.joint_rates.copy(),
-            status=result.status.name,
-        )
+        t, predictions = telemetry.time, []
+        for until in times:
+            steps = max(1, int(np.ceil((until - t) / self.step - 1e-9)))
+            dt, start = (until - t) / steps, t
+            for k in range(steps + 1):
+                t = start + k * dt
+                while upcoming is not None and upcoming[0] <= t + 1e-12:
+                    arrival, _, command = upcoming
+                    try:
+                        controller.update_command(command.twist, command.frame, arrival, command.sent)
+                    except ValueError:
+                        pass  # the on-board loop halts on it too (INVALID_COMMAND): so does the twin
+                    upcoming = next(pending, None)
+                controller.update_joint_positions(q, t)
+                controller.update_base_pose(base_pose, t)
+                controller.update_target(target.pose(), target.twist())
+                result = controller.step(t)
+                if k == steps:
+                    break
+                q, base_pose = integrate(self.robot, q, base_pose, result.joint_rates, dt, self.momentum)
+                target.step(dt)
+            predictions.append(
+                Prediction(
+                    time=until,
+                    telemetry_time=telemetry.time,
+                    q=q,
+                    base_pose=base_pose,
+                    target_pose=target.pose(),
+                    target_twist=target.twist(),
+                    ee_pose=self.robot.ee_pose(q, base_pose),
+                    joint_rates=result.joint_rates.copy(),
+                    status=result.status.name,
+                )
+            )
+        return predictions
 
     def error(self, prediction: Prediction, telemetry: Telemetry) -> tuple[float, float]:
         """How far ``prediction`` was from the truth once the telemetry of its time arrived: the tool's

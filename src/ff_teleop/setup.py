@@ -25,6 +25,7 @@ setup(
             f"operator_station = {PACKAGE}.nodes.operator_station:main",
             f"keyboard_station = {PACKAGE}.nodes.keyboard_station:main",
             f"track_start = {PACKAGE}.nodes.track_start:main",
+            f"predictor_node = {PACKAGE}.nodes.predictor_node:main",
         ],
     },
 )

@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES = (
     ("params", "ff_bringup.parameters_cli"),
     ("console", "ff_console.cli"),
     ("link", "ff_bringup.link"),
+    ("delay-trials", "ff_bringup.delay_trials"),
 )
 
 

@@ -14,8 +14,8 @@ target spinning at 4 deg/s about its major axis, ff_teleop in tracking mode) sta
   :data:`TELEMETRY_PERIOD` s), each ``round_trip / 2`` with the jitter and loss given, seeded per run;
 - the operator: :class:`ff_teleop.operator_model.OperatorModel` (``approach``: a twist relative to the
   docking frame proportional to the error he sees, after his reaction time, saturated, with tremor)
-  acting on what the console shows, refreshed every ``display_period`` s: without prediction the newest
-  telemetry (the tool and the docking point a downlink delay ago); with prediction
+  acting on what the console shows: without prediction the newest telemetry as it comes (the tool and the
+  docking point a downlink delay ago); with prediction, refreshed every ``display_period`` s,
   :class:`ff_teleop.prediction.Predictor`'s forecast of both for when a command sent now arrives (the
   predicted present carried over the uplink delay, with the commands already sent).
 
@@ -89,7 +89,8 @@ class TrialSettings:
     )
     display_period: float = parameter(
         1.0,
-        "s between two refreshes of what the operator is shown (a prediction costs about 2 ms of CPU per 0.05 s "
+        "s between two refreshes of the predicted display (without prediction the telemetry is shown as it "
+        "comes, 10 Hz; a prediction costs about 2 ms of CPU per 0.05 s "
         "propagated: at 7 s round trip 1 Hz keeps a run at seconds; the operator's own reaction time is 0.3 s)",
         unit="s",
         minimum=STEP,
@@ -220,7 +221,8 @@ def run_once(scenario: Scenario, settings: TrialSettings, operator: OperatorConf
         for sample in downlink.due(t):
             if newest is None or sample[0].time > newest[0].time:
                 newest = sample
-        if newest is not None and t >= next_display - 1e-9:
+        # The delayed picture is redrawn as telemetry comes; a prediction every display_period (its CPU).
+        if newest is not None and (not settings.prediction or t >= next_display - 1e-9):
             next_display = t + settings.display_period
             shown = show(scenario, predictor, config, newest, sent, t, settings)
         if shown is not None:

@@ -13,7 +13,7 @@ ROS_ENV := source $(VENV)/bin/activate && { [ ! -f install/setup.bash ] || sourc
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 RUN_DOMAIN_ID := $(shell echo $$(( $$$$ % 200 + 1 )))
 
-.PHONY: envelope venv build test demo bench lint format clean browser console faults soak hostile
+.PHONY: envelope venv build test demo bench lint format clean browser console faults soak hostile delay
 
 venv: $(VENV_STAMP)
 
@@ -62,6 +62,18 @@ console: build
 # Operator and robot on two hosts (network namespaces, nftables): needs root, as CI has. Writes docs/faults.md.
 faults: build
 	$(ROS_ENV) && cd test && python -m faults --report ../docs/faults.md
+
+# Issue 20's delay study (docs/delay.md): `ff delay-trials` at each round trip, DELAY_RUNS seeded runs, with
+# and without the predictive display, 10 % jitter and 1 % loss; BLAS single-threaded (each solve is tiny: a
+# threaded BLAS only contends for the cores, measured 4x slower on a loaded machine).
+DELAY_ROUND_TRIPS ?= 0,0.6,1,2.5,7
+DELAY_RUNS ?= 20
+delay: build
+	$(ROS_ENV) && export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 && mkdir -p build/delay && \
+	  ff delay-trials --round-trip $(DELAY_ROUND_TRIPS) --runs $(DELAY_RUNS) --json build/delay/prediction.json && \
+	  ff delay-trials --round-trip $(DELAY_ROUND_TRIPS) --runs $(DELAY_RUNS) --no-prediction \
+	    --json build/delay/no_prediction.json && \
+	  python tools/delay_report.py build/delay/prediction.json build/delay/no_prediction.json docs/delay
 
 # The full approach with periodic faults, 10 minutes (make soak DURATION=3600 for longer); docs/faults.md.
 DURATION ?= 600

@@ -1,6 +1,8 @@
 """`ff delay-trials` (issue 20): at 2.5 s round trip with the predictive display the scripted operator
 brings the tool within 1 cm / 3 deg of the docking point, and holds it 2 s, in at least 9 of 10 seeded
-runs; the link's measured delays are the ones asked for; bad delay parameters exit 2 saying why."""
+runs (seeds 1-10 measured: 10 of 10, median 11.6 s, 10-14 s for the ten; without prediction the same
+seeds also reach, 10 of 10, median 8.8 s, and at 7 s none of 20 do: docs/delay.md); the link's measured
+delays are the ones asked for; bad delay parameters exit 2 saying why."""
 
 import json
 import os

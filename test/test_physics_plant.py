@@ -36,10 +36,10 @@ def satellite():
     return TargetSatellite.reference()
 
 
-def tumbling(satellite):
-    """A target tumbling about no principal axis, drifting."""
+def tumbling(satellite, x=2.0):
+    """A target tumbling about no principal axis, drifting, its frame ``x`` m along world x."""
     return TumblingTarget(
-        satellite, [2.0, 0.5, 0.3, 0.1, 0.2, 0.3, np.sqrt(0.86)], [0.05, -0.03, 0.06], [0.01, -0.02, 0.0]
+        satellite, [x, 0.5, 0.3, 0.1, 0.2, 0.3, np.sqrt(0.86)], [0.05, -0.03, 0.06], [0.01, -0.02, 0.0]
     )
 
 
@@ -167,8 +167,9 @@ def test_target_tumbles_as_eulers_equations_say(satellite):
 def test_saturation_and_position_stops_as_the_kinematic_plant(satellite):
     robot = FreeFloatingRobot.reference("tecsas")
     q0 = robot.upper - np.radians(1.0)  # one degree below the upper stops
-    kinematic = Simulation(robot, tumbling(satellite), q0, BASE)
-    physical = MujocoSimulation(robot, tumbling(satellite), q0, BASE)
+    # The target out of reach: at 2 m the tool would be 3 cm inside its body, and the plant has contact.
+    kinematic = Simulation(robot, tumbling(satellite, 10.0), q0, BASE)
+    physical = MujocoSimulation(robot, tumbling(satellite, 10.0), q0, BASE)
     command = np.full(robot.n, 10.0)  # far above the velocity limits
     rates = []
     for _ in range(50):

@@ -27,6 +27,7 @@ real time on one core (0.01 s: 90x, but five times the errors).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -37,12 +38,28 @@ from ff_kinematics.conventions import as_pose, as_scalar, as_vector
 from ff_kinematics.robot import FreeFloatingRobot
 from ff_kinematics.simulation import ChaserState, HeldCommand, PlantConfig, plant_joint_rates
 from ff_kinematics.target import TargetSatellite, TumblingTarget
+from ff_physics.capture import (
+    CaptureState,
+    CaptureStatus,
+    CaptureTolerance,
+    CaptureTool,
+    ContactRecord,
+    add_fixture,
+    add_tool,
+    fingers_on_fixture,
+    relative_motion,
+    tool_model,
+    tool_wrench,
+    weld_relative_pose,
+)
 
 TIMESTEP = 0.002
 """s: the largest MuJoCo step; :meth:`MujocoSimulation.step` splits a longer ``dt`` into equal sub-steps."""
 VELOCITY_GAIN = 1e7
 """N m s/rad: the joints' velocity-actuator gain, high enough that a joint's rate after a step is its
 command to ``M / (h kv)`` ~ 1e-3 relative (M the largest joint-space inertia, some 1e2 kg m^2)."""
+FINGER_RETURN_GAIN = 20.0
+"""1/s: the open fingers' hold, a rate command of -20 q (settling in 0.05 s, a few of the fingers' steps)."""
 TARGET_BODY = "target"
 BASE_BODY = "base"
 
@@ -72,20 +89,25 @@ def _set_inertia(body, inertia: pin.Inertia) -> None:
 
 
 def build_model(
-    robot: FreeFloatingRobot, satellite: TargetSatellite, gain: float = VELOCITY_GAIN
+    robot: FreeFloatingRobot,
+    satellite: TargetSatellite,
+    gain: float = VELOCITY_GAIN,
+    tool: CaptureTool | None = None,
 ) -> mujoco.MjModel:
-    """MjModel of the chaser (bodies from ``robot.model``) and the target, a velocity actuator per joint.
+    """MjModel of the chaser (bodies from ``robot.model``) with the capture tool on its last link, and the
+    target with its collision shapes (the fixture among them), a velocity actuator per joint and finger.
 
     >>> model = build_model(FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference())
-    >>> model.nbody, model.nu, model.nq   # world, base, 7 links, target; 7 + 2 free joints
-    (10, 7, 21)
+    >>> model.nbody, model.nu, model.nq   # world, base, 7 links, 3 fingers, target; 7 + 3 + 2 free joints
+    (13, 10, 24)
     """
     pinocchio = robot.model
+    tool = tool or CaptureTool()
     spec = mujoco.MjSpec()
+    spec.compiler.degree = False  # joint ranges in radians
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICIT
     spec.option.timestep = TIMESTEP
-    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     bodies = {0: spec.worldbody}
     for joint_id in range(1, pinocchio.njoints):
         placement = pinocchio.jointPlacements[joint_id]
@@ -94,7 +116,10 @@ def build_model(
             pos=placement.translation,
             quat=_quaternion_wxyz(placement.rotation),
         )
-        _set_inertia(body, pinocchio.inertias[joint_id])
+        inertia = pinocchio.inertias[joint_id]
+        if joint_id == robot.last_joint_id:
+            inertia = add_tool(spec, body, robot.ee_in_last_joint, inertia, tool)
+        _set_inertia(body, inertia)
         if joint_id == 1:
             body.add_freejoint(name=pinocchio.names[joint_id])
         else:
@@ -104,6 +129,7 @@ def build_model(
     target = spec.worldbody.add_body(name=TARGET_BODY)
     _set_inertia(target, pin.Inertia(satellite.mass, satellite.com, satellite.inertia))
     target.add_freejoint(name=TARGET_BODY)
+    add_fixture(spec, target, satellite, pinocchio.names[robot.last_joint_id])
     for name in robot.joint_names:
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_velocity(kv=gain)
@@ -189,13 +215,22 @@ class MujocoSimulation(HeldCommand):
         momentum: np.ndarray | None = None,
         config: PlantConfig | None = None,
         timestep: float = TIMESTEP,
+        tolerance: CaptureTolerance | None = None,
+        tool: CaptureTool | None = None,
     ):
         self.robot = robot
         self.momentum = None if momentum is None else as_vector("momentum", momentum, 6)
         self.config = config or PlantConfig()
         self.timestep = float(timestep)
-        self.model = build_model(robot, target.satellite)
+        self.tolerance = tolerance or CaptureTolerance()
+        self.tool = tool or CaptureTool()
+        self.model = build_model(robot, target.satellite, tool=self.tool)
         self.data = mujoco.MjData(self.model)
+        self._scratch = mujoco.MjData(self.model)
+        self._arm_actuators = np.array([self.model.actuator(name).id for name in robot.joint_names])
+        self._tool = tool_model(
+            self.model, target.satellite, robot.model.names[robot.last_joint_id], TARGET_BODY
+        )
         joints = [self.model.joint(name) for name in robot.joint_names]
         self._qpos = np.array([int(j.qposadr[0]) for j in joints])
         self._qvel = np.array([int(j.dofadr[0]) for j in joints])
@@ -231,10 +266,16 @@ class MujocoSimulation(HeldCommand):
             at = self.target._qvel
             data.qvel[at : at + 3] = target.twist()[:3]
             data.qvel[at + 3 : at + 6] = rotation.T @ target.angular_velocity
+        data.qpos[self._tool.finger_qpos], data.qvel[self._tool.finger_qvel] = 0.0, 0.0
         data.ctrl[:] = 0.0
+        data.eq_active[self._tool.weld] = 0
         mujoco.mj_forward(self.model, data)
         self.state = ChaserState(q, base_pose, zero, twist)
         self._command = zero
+        self._capture = CaptureState.APPROACHING  # the sequence's phase (approaching: not grasping)
+        self._reason = self._commanded = ""
+        self._closing_since = 0.0
+        self.contact_record = ContactRecord()
 
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds in equal MuJoCo steps of at most :attr:`timestep`; each step saturates
@@ -250,18 +291,130 @@ class MujocoSimulation(HeldCommand):
         model, data, robot = self.model, self.data, self.robot
         model.opt.timestep = h
         before = data.qpos.copy(), data.qvel.copy(), _divergences(data)
-        for _ in range(count):
+        capture = self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld]
+        record = dataclasses.replace(self.contact_record)
+        for k in range(count):
             rates = plant_joint_rates(
                 data.qpos[self._qpos], command, robot.lower, robot.upper, robot.velocity_limits, h
             )
-            data.ctrl[:] = rates
+            data.ctrl[self._arm_actuators] = rates
+            data.ctrl[self._tool.finger_actuators] = self._finger_rates()
             mujoco.mj_step(model, data)
+            self._capture_step(self.time + (k + 1) * h, h)
         if _divergences(data) != before[2]:
             data.qpos[:], data.qvel[:] = before[:2]
+            self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld] = capture
+            self.contact_record = record
             mujoco.mj_forward(model, data)
             raise RuntimeError(f"the MuJoCo plant diverged within a step of {dt} s; state left as it was")
         self.time += dt
         self.state = self._chaser_state()
+
+    # ----------------------------------------------------------------------------------- capture
+    def _finger_rates(self) -> np.ndarray:
+        """The fingers' rate commands: closing while grasping or latched; else back to open and held there
+        (a rate proportional to the angle, at most the closing rate: no slam on the open stop)."""
+        rate = self.tool.closing_rate
+        if self._capture in (CaptureState.CLOSING, CaptureState.CAPTURED):
+            return np.full(3, rate)
+        return -np.minimum(self.data.qpos[self._tool.finger_qpos] * FINGER_RETURN_GAIN, rate)
+
+    def _capture_step(self, time: float, h: float) -> None:
+        """After one MuJoCo step: the contact record, the force limit, the latch, a miss."""
+        data, parts, state = self.data, self._tool, self._capture
+        force = 0.0
+        if data.ncon or state is CaptureState.CAPTURED:
+            force = float(np.linalg.norm(tool_wrench(self.model, data, parts)[:3]))
+            self.contact_record.add(time, force, h, lambda: relative_motion(self.model, data, parts))
+        if state not in (CaptureState.CLOSING, CaptureState.CAPTURED):
+            return
+        limit = self.tolerance.max_contact_force_n
+        if force > limit:
+            data.eq_active[parts.weld] = 0
+            self._capture = CaptureState.RELEASED
+            was = "latched" if state is CaptureState.CAPTURED else "closing"
+            self._reason = (
+                f"contact force {force:.0f} N above the tool's limit {limit:.0f} N while {was} at t = "
+                f"{time:.2f} s: the tool opened"
+            )
+            return
+        if state is CaptureState.CAPTURED:
+            return
+        touching = fingers_on_fixture(data, parts)
+        if len(touching) == 3:
+            self.model.eq_data[parts.weld, :11] = weld_relative_pose(data, parts)
+            data.eq_active[parts.weld] = 1
+            self._capture = CaptureState.CAPTURED
+            self._reason = (
+                f"latched at t = {time:.2f} s, {time - self._closing_since:.2f} s after the grasp command"
+            )
+        elif np.all(data.qpos[parts.finger_qpos] >= self.tool.travel - 1e-3):
+            self._miss(f"the fingers closed on their stops with {len(touching)} of 3 on the fixture")
+        elif time - self._closing_since > self.tool.closing_timeout:
+            self._miss(
+                f"still closing {self.tool.closing_timeout:.1f} s after the command, {len(touching)} of 3 "
+                "fingers on the fixture (blocked)"
+            )
+
+    def _miss(self, why: str) -> None:
+        self._capture = CaptureState.MISSED
+        self._reason = f"missed: {why} (at the command: {self._commanded})"
+
+    def _current(self, fixture: bool = True) -> mujoco.MjData:
+        """The scratch data evaluated (kinematics, velocities, contacts) at the current state, after checks:
+        ValueError with a non-finite state, or (``fixture``) a target without a grapple fixture."""
+        if fixture and self._tool.fixture_geom < 0:
+            raise ValueError(
+                f"target {self.target.satellite.name!r} has no grapple fixture (no collision geometry): "
+                "nothing to grasp"
+            )
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            raise ValueError("the plant's state is not finite (NaN or Inf): no capture status, no grasp")
+        scratch = self._scratch
+        scratch.qpos[:], scratch.qvel[:] = self.data.qpos, self.data.qvel
+        scratch.eq_active[:] = self.data.eq_active
+        mujoco.mj_forward(self.model, scratch)
+        return scratch
+
+    def command_grasp(self) -> None:
+        """The operator's grasp command: the tool closes whatever the tolerance (outside it the fingers may
+        miss the fixture or knock the target away: the physics decides). No change while closing or
+        latched. ValueError (nothing changed) with a non-finite state or a target without a fixture."""
+        motion = relative_motion(self.model, self._current(), self._tool)
+        if self._capture in (CaptureState.CLOSING, CaptureState.CAPTURED):
+            return
+        self._commanded = (
+            f"{motion.position * 1e3:.1f} mm, {math.degrees(motion.angle):.2f} deg, "
+            f"{motion.speed * 1e3:.1f} mm/s, {math.degrees(motion.rate):.2f} deg/s off the grasp frame"
+            + ("" if motion.within(self.tolerance) else ", outside the tolerance")
+        )
+        self._capture, self._closing_since = CaptureState.CLOSING, self.time
+        self._reason = f"closing, commanded {self._commanded}"
+
+    def capture_status(self) -> CaptureStatus:
+        """The capture state, why, and the tool's errors relative to the target's grasp frame now.
+        ValueError with a non-finite state or a target without a fixture."""
+        motion = relative_motion(self.model, self._current(), self._tool)
+        inside = motion.within(self.tolerance)
+        state, reason = self._capture, self._reason
+        if state is CaptureState.APPROACHING and inside:
+            state, reason = CaptureState.IN_TOLERANCE, "within the capture tolerance"
+        elif state is CaptureState.APPROACHING:
+            reason = "outside the capture tolerance"
+        return CaptureStatus(state, reason, motion.position, motion.angle, motion.speed, motion.rate, inside)
+
+    def contact_wrench(self) -> np.ndarray:
+        """Total contact wrench on the tool (fingers' and palm's contacts, and the latch's load once latched),
+        (fx, fy, fz, tx, ty, tz), world axes, the torque about the ee origin; N and N m."""
+        return tool_wrench(self.model, self._current(), self._tool)
+
+    def total_momentum(self) -> tuple[np.ndarray, np.ndarray]:
+        """(linear, angular) momentum of chaser + target (every body, fingers included), world axes, the
+        angular about the world origin, from MuJoCo's subtree sums (``mj_subtreeVel``)."""
+        data = self._current(fixture=False)
+        mujoco.mj_subtreeVel(self.model, data)
+        linear = data.subtree_linvel[0] * self.model.body_subtreemass[0]
+        return linear, data.subtree_angmom[0] + np.cross(data.subtree_com[0], linear)
 
     def _chaser_state(self) -> ChaserState:
         data, base, velocity = self.data, self._base_qpos, self._base_qvel

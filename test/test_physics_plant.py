@@ -213,6 +213,7 @@ def test_mujoco_mass_matrix_is_pinocchios(name, satellite):
     plant = MujocoSimulation(robot, tumbling(satellite), q, base_pose)
     full = np.zeros((plant.model.nv, plant.model.nv))
     mujoco.mj_fullM(plant.model, plant.data, full)
+    full -= np.diag(plant.model.dof_armature)  # the drives' armature (ff_physics.plant) is no body's
     chaser = np.r_[plant._base_qvel : plant._base_qvel + 6, plant._qvel]
     mujoco_inertia = full[np.ix_(chaser, chaser)]
     pinocchio_inertia = pin.crba(

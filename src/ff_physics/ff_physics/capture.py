@@ -44,9 +44,13 @@ TOOL_CONTYPE = 2
 arm and the base have no geoms, so the approach is the same as without the tool until the tool touches."""
 TARGET_CONTYPE = 4
 CONTACT_SOLREF = (0.01, 1.0)
-"""(time constant s, damping ratio) of the contacts and of the latch's weld: critically damped, five of the
+"""(time constant s, damping ratio) of the contacts: critically damped, five of the
 plant's 0.002 s steps (MuJoCo needs at least two). The impact's impulse is what the momenta make it; its
 duration, hence its peak force, follows this time constant (docs/capture.md measures how)."""
+LATCH_SOLREF = (0.05, 1.0)
+"""(time constant s, damping ratio) of the latch's weld: a compliant latch (a spring-loaded rigidisation,
+the tool's structure) that stops the relative motion left at the latch instant in some 0.1 s: at the
+tolerance's 1 cm/s on the 400 kg target, about 80 N, where a 0.01 s latch would take 500 N."""
 FRICTION = 0.3
 """Sliding friction coefficient of the tool on the fixture (dry metal on metal, anodised aluminium/steel)."""
 
@@ -330,7 +334,7 @@ def add_fixture(spec, target_body, satellite, last_body_name: str) -> None:
         name2=target_body.name,
     )
     weld.active = False
-    weld.solref = list(CONTACT_SOLREF)
+    weld.solref = list(LATCH_SOLREF)
 
 
 def tool_model(model: mujoco.MjModel, satellite, last_body_name: str, target_body_name: str) -> ToolModel:

@@ -4,12 +4,13 @@ The model is generated at run time (:func:`build_model`, through ``mujoco.MjSpec
 models the suite builds from its URDFs, so both see exactly the same bodies: one MuJoCo body per Pinocchio
 joint, placed by ``model.jointPlacements`` and carrying ``model.inertias`` (links joined by fixed joints are
 already merged there); a free joint for the chaser's base and one for the target; no gravity; no geoms
-yet (no contact: the capture tool of issue 19 comes next).
+but the capture tool's and the target's (:mod:`ff_physics.capture`): the tool's palm and fingers collide with the
+target's shapes (its body and the grapple fixture), nothing else collides.
 
 The arm (and any reaction wheel) is velocity-controlled as :class:`ff_kinematics.simulation.Simulation`
 drives it: the same command hold and timeout, the same saturation and position stops
 (:func:`ff_kinematics.simulation.plant_joint_rates`), then an ideal velocity actuator per joint (gain
-:data:`VELOCITY_GAIN`) applies the torque that makes the joint follow the rate. The torques are internal
+:data:`VELOCITY_GAIN`, on a drive armature :data:`DRIVE_ARMATURE`) applies the torque that makes the joint follow the rate. The torques are internal
 forces (equal and opposite on the two bodies of a joint), so the base and the target respond only through
 the dynamics and the total momentum is conserved by the physics, not imposed: prescribing the joints'
 ``qvel`` each step would instead overwrite the state and change the momentum at every step unless the
@@ -55,9 +56,18 @@ from ff_physics.capture import (
 
 TIMESTEP = 0.002
 """s: the largest MuJoCo step; :meth:`MujocoSimulation.step` splits a longer ``dt`` into equal sub-steps."""
-VELOCITY_GAIN = 1e7
+DRIVE_ARMATURE = 1e4
+"""kg m^2: the arm's (and wheels') drives' reflected inertia (MuJoCo's joint armature), standing for the
+stiffness of a geared, servoed drive in MuJoCo's constraint solver. The implicit integrator treats the
+velocity servos' damping implicitly, but the constraint solver (contacts, the latch) computes its forces
+with the joint-space inertia alone: without armature it sees a wrist joint of 0.03 kg m^2 as free to move
+and makes a weld on the 400 kg target some thousand times softer than asked (measured: 0.8 deg/s of
+relative rate oscillating after a latch). With 1e4 kg m^2 it sees the arm as the servos make it. The
+armature changes no momentum (the free joints' rows of the inertia, the system's momentum, have none of
+it) and no joint rate: the servo gain is raised with it."""
+VELOCITY_GAIN = 1e11
 """N m s/rad: the joints' velocity-actuator gain, high enough that a joint's rate after a step is its
-command to ``M / (h kv)`` ~ 1e-3 relative (M the largest joint-space inertia, some 1e2 kg m^2)."""
+command to ``(M + armature) / (h kv)`` ~ 5e-5 relative."""
 FINGER_RETURN_GAIN = 20.0
 """1/s: the open fingers' hold, a rate command of -20 q (settling in 0.05 s, a few of the fingers' steps)."""
 TARGET_BODY = "target"
@@ -93,6 +103,7 @@ def build_model(
     satellite: TargetSatellite,
     gain: float = VELOCITY_GAIN,
     tool: CaptureTool | None = None,
+    armature: float | None = None,
 ) -> mujoco.MjModel:
     """MjModel of the chaser (bodies from ``robot.model``) with the capture tool on its last link, and the
     target with its collision shapes (the fixture among them), a velocity actuator per joint and finger.
@@ -103,6 +114,7 @@ def build_model(
     """
     pinocchio = robot.model
     tool = tool or CaptureTool()
+    armature = DRIVE_ARMATURE if armature is None else armature
     spec = mujoco.MjSpec()
     spec.compiler.degree = False  # joint ranges in radians
     spec.option.gravity = [0.0, 0.0, 0.0]
@@ -124,7 +136,7 @@ def build_model(
             body.add_freejoint(name=pinocchio.names[joint_id])
         else:
             kind, axis = _axis(pinocchio.joints[joint_id])
-            body.add_joint(name=pinocchio.names[joint_id], type=kind, axis=axis)
+            body.add_joint(name=pinocchio.names[joint_id], type=kind, axis=axis, armature=armature)
         bodies[joint_id] = body
     target = spec.worldbody.add_body(name=TARGET_BODY)
     _set_inertia(target, pin.Inertia(satellite.mass, satellite.com, satellite.inertia))

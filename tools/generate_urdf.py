@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 URDF_DIR = ROOT / "src/ff_kinematics/ff_kinematics/urdf"
 ROBOTS_MD = ROOT / "src/ff_kinematics/ROBOTS.md"
@@ -210,18 +212,36 @@ def _inertial(mass: float, com, moments) -> str:
     )
 
 
-def _shape(kind: str, origin, geometry: str, name: str = "") -> str:
+def _shape(kind: str, origin, geometry: str, name: str = "", rpy=(0, 0, 0)) -> str:
     name_attr = f' name="{name}"' if name else ""
+    rpy_text = "0 0 0" if not any(rpy) else _vec(rpy)
     return (
         f"    <{kind}{name_attr}>\n"
-        f'      <origin xyz="{_vec(origin)}" rpy="0 0 0"/>\n'
+        f'      <origin xyz="{_vec(origin)}" rpy="{rpy_text}"/>\n'
         f"      <geometry>{geometry}</geometry>\n"
         f"    </{kind}>\n"
     )
 
 
-def _visual_and_collision(origin, geometry: str, name: str = "") -> str:
-    return _shape("visual", origin, geometry, name) + _shape("collision", origin, geometry, name)
+def _visual_and_collision(origin, geometry: str, name: str = "", rpy=(0, 0, 0)) -> str:
+    return _shape("visual", origin, geometry, name, rpy) + _shape("collision", origin, geometry, name, rpy)
+
+
+def _capture_fingers(ee_xyz) -> str:
+    """The capture tool's three fingers, open, as massless shapes of the last link (ff_physics.capture's
+    CaptureTool, the one definition of the tool: the MuJoCo plant moves them, viewers draw them open)."""
+    import pinocchio as pin
+
+    from ff_physics.capture import CaptureTool
+
+    tool = CaptureTool()
+    text = ""
+    for k, (placement, _axis) in enumerate(tool.finger_placements()):
+        centre = np.asarray(ee_xyz) + placement.act(np.array([0.0, 0.0, tool.finger_length / 2]))
+        rpy = tuple(pin.rpy.matrixToRpy(placement.rotation))
+        geometry = _cylinder(tool.finger_radius, tool.finger_length)
+        text += _visual_and_collision(tuple(centre), geometry, f"capture_finger{k}", rpy)
+    return text
 
 
 def _link(name: str, body: str = "") -> str:
@@ -268,6 +288,8 @@ def _arm() -> str:
         text += _joint(f"joint{index}", "revolute", parent, name, xyz, rpy, axis, limit)
         body = _inertial(mass, (0, 0, length / 2), cylinder_inertia(mass, radius, length))
         body += _visual_and_collision((0, 0, length / 2), _cylinder(radius, length))
+        if index == len(ARM_LINKS):
+            body += _capture_fingers((0, 0, length))
         text += _link(name, body)
         parent, xyz, rpy = name, (0, 0, length), (0, 0, 0)
     # Tool frame ee at the far end of link 7 (the grapple interface), z along the approach direction.

@@ -169,6 +169,30 @@
       <origin xyz="0.0 0.0 0.075" rpy="0 0 0"/>
       <geometry><cylinder radius="0.06" length="0.15"/></geometry>
     </collision>
+    <visual name="capture_finger0">
+      <origin xyz="0.07294095225512603 0.0 0.19829629131445342" rpy="0.0 0.2617993877991494 0.0"/>
+      <geometry><cylinder radius="0.01" length="0.1"/></geometry>
+    </visual>
+    <collision name="capture_finger0">
+      <origin xyz="0.07294095225512603 0.0 0.19829629131445342" rpy="0.0 0.2617993877991494 0.0"/>
+      <geometry><cylinder radius="0.01" length="0.1"/></geometry>
+    </collision>
+    <visual name="capture_finger1">
+      <origin xyz="-0.036470476127563003 0.06316871762916698 0.19829629131445342" rpy="-0.22801528385743175 -0.12977347178659313 0.014880218808736651"/>
+      <geometry><cylinder radius="0.01" length="0.1"/></geometry>
+    </visual>
+    <collision name="capture_finger1">
+      <origin xyz="-0.036470476127563003 0.06316871762916698 0.19829629131445342" rpy="-0.22801528385743175 -0.12977347178659313 0.014880218808736651"/>
+      <geometry><cylinder radius="0.01" length="0.1"/></geometry>
+    </collision>
+    <visual name="capture_finger2">
+      <origin xyz="-0.03647047612756305 -0.06316871762916697 0.19829629131445342" rpy="0.22801528385743142 -0.12977347178659304 -0.01488021880873669"/>
+      <geometry><cylinder radius="0.01" length="0.1"/></geometry>
+    </visual>
+    <collision name="capture_finger2">
+      <origin xyz="-0.03647047612756305 -0.06316871762916697 0.19829629131445342" rpy="0.22801528385743142 -0.12977347178659304 -0.01488021880873669"/>
+      <geometry><cylinder radius="0.01" length="0.1"/></geometry>
+    </collision>
   </link>
   <joint name="ee_joint" type="fixed">
     <parent link="link7"/>

@@ -9,14 +9,15 @@ target's shapes (its body and the grapple fixture), nothing else collides.
 
 The arm (and any reaction wheel) is velocity-controlled as :class:`ff_kinematics.simulation.Simulation`
 drives it: the same command hold and timeout, the same saturation and position stops
-(:func:`ff_kinematics.simulation.plant_joint_rates`), then an ideal velocity actuator per joint (gain
-:data:`VELOCITY_GAIN`, on a drive armature :data:`DRIVE_ARMATURE`) applies the torque that makes the joint follow the rate. The torques are internal
+(:func:`ff_kinematics.simulation.plant_joint_rates`), then a dead-beat velocity servo per joint (a motor
+torque of ``armature / h`` times the rate error, on a drive armature :data:`DRIVE_ARMATURE`) makes the joint
+follow the rate. The torques are internal
 forces (equal and opposite on the two bodies of a joint), so the base and the target respond only through
 the dynamics and the total momentum is conserved by the physics, not imposed: prescribing the joints'
 ``qvel`` each step would instead overwrite the state and change the momentum at every step unless the
-base velocity were solved for too, which is the kinematic plant again. The implicit integrator makes the
-actuators' damping implicit, so any gain is stable and the joint rate after a step is the command to
-``M / (h kv)`` relative.
+base velocity were solved for too, which is the kinematic plant again. With the armature much larger than
+a joint's own inertia M, the rate after a step is its command to ``M / (M + armature)`` relative (1e-2 at
+most before a capture), and the servo is stable whatever M (the error shrinks by that factor each step).
 
 Step and integrator chosen from measurements (docs/physics.md): MuJoCo's step is first order, so the
 errors halve with the step; at :data:`TIMESTEP` = 0.002 s with the ``implicit`` integrator (which keeps the
@@ -57,17 +58,10 @@ from ff_physics.capture import (
 TIMESTEP = 0.002
 """s: the largest MuJoCo step; :meth:`MujocoSimulation.step` splits a longer ``dt`` into equal sub-steps."""
 DRIVE_ARMATURE = 1e4
-"""kg m^2: the arm's (and wheels') drives' reflected inertia (MuJoCo's joint armature), standing for the
-stiffness of a geared, servoed drive in MuJoCo's constraint solver. The implicit integrator treats the
-velocity servos' damping implicitly, but the constraint solver (contacts, the latch) computes its forces
-with the joint-space inertia alone: without armature it sees a wrist joint of 0.03 kg m^2 as free to move
-and makes a weld on the 400 kg target some thousand times softer than asked (measured: 0.8 deg/s of
-relative rate oscillating after a latch). With 1e4 kg m^2 it sees the arm as the servos make it. The
-armature changes no momentum (the free joints' rows of the inertia, the system's momentum, have none of
-it) and no joint rate: the servo gain is raised with it."""
-VELOCITY_GAIN = 1e11
-"""N m s/rad: the joints' velocity-actuator gain, high enough that a joint's rate after a step is its
-command to ``(M + armature) / (h kv)`` ~ 5e-5 relative."""
+"""kg m^2: the arm's (and wheels') drives' reflected inertia (MuJoCo's joint armature), what makes the
+servo below dead-beat and MuJoCo's constraint solver see the arm as the servos make it (heavy), not as a
+wrist of 0.03 kg m^2 free to move. It changes no momentum (the free joints' rows of the inertia, the
+system's momentum, have none of it)."""
 FINGER_RETURN_GAIN = 20.0
 """1/s: the open fingers' hold, a rate command of -20 q (settling in 0.05 s, a few of the fingers' steps)."""
 TARGET_BODY = "target"
@@ -101,7 +95,6 @@ def _set_inertia(body, inertia: pin.Inertia) -> None:
 def build_model(
     robot: FreeFloatingRobot,
     satellite: TargetSatellite,
-    gain: float = VELOCITY_GAIN,
     tool: CaptureTool | None = None,
     armature: float | None = None,
 ) -> mujoco.MjModel:
@@ -144,7 +137,7 @@ def build_model(
     add_fixture(spec, target, satellite, pinocchio.names[robot.last_joint_id])
     for name in robot.joint_names:
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_velocity(kv=gain)
+        actuator.set_to_motor()  # the servo torque, computed by MujocoSimulation.step
     return spec.compile()
 
 
@@ -287,6 +280,8 @@ class MujocoSimulation(HeldCommand):
         self._capture = CaptureState.APPROACHING  # the sequence's phase (approaching: not grasping)
         self._reason = self._commanded = ""
         self._closing_since = 0.0
+        self.latch_time: float | None = None
+        """s: when the latch closed (None: not latched)."""
         self.contact_record = ContactRecord()
 
     def step(self, dt: float) -> None:
@@ -303,13 +298,17 @@ class MujocoSimulation(HeldCommand):
         model, data, robot = self.model, self.data, self.robot
         model.opt.timestep = h
         before = data.qpos.copy(), data.qvel.copy(), _divergences(data)
+        servo = self.model.dof_armature[self._qvel] / h  # N m s/rad: the armature to the rate in a step
         capture = self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld]
         record = dataclasses.replace(self.contact_record)
         for k in range(count):
             rates = plant_joint_rates(
                 data.qpos[self._qpos], command, robot.lower, robot.upper, robot.velocity_limits, h
             )
-            data.ctrl[self._arm_actuators] = rates
+            # A dead-beat velocity servo, explicit: MuJoCo's implicit integrator would treat a velocity
+            # actuator's damping implicitly, but its constraint solver (contacts, the latch) computes the
+            # forces as if there were none, and pulls the target by meganewtons when a latched arm stops.
+            data.ctrl[self._arm_actuators] = servo * (rates - data.qvel[self._qvel])
             data.ctrl[self._tool.finger_actuators] = self._finger_rates()
             mujoco.mj_step(model, data)
             self._capture_step(self.time + (k + 1) * h, h)
@@ -356,7 +355,7 @@ class MujocoSimulation(HeldCommand):
         if len(touching) == 3:
             self.model.eq_data[parts.weld, :11] = weld_relative_pose(data, parts)
             data.eq_active[parts.weld] = 1
-            self._capture = CaptureState.CAPTURED
+            self._capture, self.latch_time = CaptureState.CAPTURED, time
             self._reason = (
                 f"latched at t = {time:.2f} s, {time - self._closing_since:.2f} s after the grasp command"
             )

@@ -139,11 +139,12 @@ def test_a_contact_force_above_the_limit_opens_the_latch(robot, satellite):
 
 
 def test_contact_wrench_is_the_sum_of_the_contact_forces(captured, robot, satellite):
-    """Before the latch, the tool's wrench equals the sum of MuJoCo's per-contact forces on the tool."""
+    """Before the latch, the tool's wrench equals the sum of MuJoCo's per-contact forces on the tool (the
+    last step's)."""
     plant = scene(robot, satellite, offset(x=0.003, z=-0.002), 0.005)
     plant.command_grasp()
-    run(plant, 1.0, lambda p: p._current().ncon >= 2)
-    data = plant._current()
+    run(plant, 1.0, lambda p: p.data.ncon >= 2)
+    data = plant.data  # the last step's contacts and forces
     assert data.ncon >= 2 and plant.capture_status().state is CaptureState.CLOSING
     ee = data.site_xpos[plant._tool.ee_site]
     expected = np.zeros(6)

@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES = (
     ("regions", "ff_kinematics.singular_regions.cli"),
     ("params", "ff_bringup.parameters_cli"),
     ("console", "ff_console.cli"),
+    ("capture", "ff_bringup.capture"),
 )
 
 

@@ -283,6 +283,7 @@ class MujocoSimulation(HeldCommand):
         self.latch_time: float | None = None
         """s: when the latch closed (None: not latched)."""
         self.contact_record = ContactRecord()
+        self._wrench = np.zeros(6)  # the tool's wrench during the last MuJoCo step
 
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds in equal MuJoCo steps of at most :attr:`timestep`; each step saturates
@@ -300,7 +301,7 @@ class MujocoSimulation(HeldCommand):
         before = data.qpos.copy(), data.qvel.copy(), _divergences(data)
         servo = self.model.dof_armature[self._qvel] / h  # N m s/rad: the armature to the rate in a step
         capture = self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld]
-        record = dataclasses.replace(self.contact_record)
+        record, wrench = dataclasses.replace(self.contact_record), self._wrench
         for k in range(count):
             rates = plant_joint_rates(
                 data.qpos[self._qpos], command, robot.lower, robot.upper, robot.velocity_limits, h
@@ -315,7 +316,7 @@ class MujocoSimulation(HeldCommand):
         if _divergences(data) != before[2]:
             data.qpos[:], data.qvel[:] = before[:2]
             self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld] = capture
-            self.contact_record = record
+            self.contact_record, self._wrench = record, wrench
             mujoco.mj_forward(model, data)
             raise RuntimeError(f"the MuJoCo plant diverged within a step of {dt} s; state left as it was")
         self.time += dt
@@ -333,9 +334,10 @@ class MujocoSimulation(HeldCommand):
     def _capture_step(self, time: float, h: float) -> None:
         """After one MuJoCo step: the contact record, the force limit, the latch, a miss."""
         data, parts, state = self.data, self._tool, self._capture
-        force = 0.0
+        force, self._wrench = 0.0, np.zeros(6)
         if data.ncon or state is CaptureState.CAPTURED:
-            force = float(np.linalg.norm(tool_wrench(self.model, data, parts)[:3]))
+            self._wrench = tool_wrench(self.model, data, parts)
+            force = float(np.linalg.norm(self._wrench[:3]))
             self.contact_record.add(time, force, h, lambda: relative_motion(self.model, data, parts))
         if state not in (CaptureState.CLOSING, CaptureState.CAPTURED):
             return
@@ -416,8 +418,11 @@ class MujocoSimulation(HeldCommand):
 
     def contact_wrench(self) -> np.ndarray:
         """Total contact wrench on the tool (fingers' and palm's contacts, and the latch's load once latched),
-        (fx, fy, fz, tx, ty, tz), world axes, the torque about the ee origin; N and N m."""
-        return tool_wrench(self.model, self._current(), self._tool)
+        (fx, fy, fz, tx, ty, tz), world axes, the torque about the ee origin; N and N m: the one of the last
+        MuJoCo step, the forces the solver applied with the drives' torques of that step (a state
+        re-evaluated without them would give other forces: the servos push the tool onto the fixture)."""
+        self._current()  # the checks
+        return self._wrench.copy()
 
     def total_momentum(self) -> tuple[np.ndarray, np.ndarray]:
         """(linear, angular) momentum of chaser + target (every body, fingers included), world axes, the

@@ -13,7 +13,7 @@ ROS_ENV := source $(VENV)/bin/activate && { [ ! -f install/setup.bash ] || sourc
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 RUN_DOMAIN_ID := $(shell echo $$(( $$$$ % 200 + 1 )))
 
-.PHONY: envelope venv build test demo bench lint format clean browser console faults soak hostile
+.PHONY: capture envelope venv build test demo bench lint format clean browser console faults soak hostile
 
 venv: $(VENV_STAMP)
 
@@ -80,6 +80,12 @@ ENVELOPE_GRID = --spin-rates 0,1,2,3,4,5,6,7,8,10 --spin-axis 0,0,1 --tumble 0.2
 envelope: build
 	$(ROS_ENV) && ff envelope $(ENVELOPE_GRID) --no-figure4 --samples 3 $(if $(SCHEDULER),--scheduler $(SCHEDULER)) \
 		--json docs/envelope.json --csv docs/envelope.csv --png docs/envelope.png
+
+# The approach and the grasp from the planned and the naive start, and the sweep of closing speed and tracking
+# error (issue 19), ~2-4 min on 2 cores: docs/capture.{json,md,png}, docs/capture_sweep.png, a bag per start in bags/.
+capture: build
+	$(ROS_ENV) && python -m ff_bringup.capture_study --json docs/capture.json --png docs/capture.png \
+		--markdown docs/capture.md --bag-root bags
 
 bench: build browser
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python bench/run_all.py --markdown docs/benchmarks.md

@@ -10,8 +10,8 @@ from the grasp pose along its approach axis. The scripted operator closes that s
 ``closing_speed`` (a tracking-mode twist along the tool's axis, a correction in the docking frame) and goes
 on ``overtravel`` m past the grasp pose (the palm pushed onto the post, as an operator makes sure of the
 contact), drifting ``lateral_error`` m to the side (tool x) over the closing when asked; he commands the
-grasp once the tool is within the capture tolerance's position (whatever the speeds: the operator
-insists), and from the latch (or the miss) on ramps the joint rates down to rest over ``settle`` s; the run
+grasp at the closing's end, inside the capture tolerance or not (the operator insists: the capture status
+says which, and the physics decides), and from the latch (or the miss) on ramps the joint rates down to rest over ``settle`` s; the run
 goes on for ``after`` s after the latch.
 
     ff capture --start planned|naive --json PATH [--bag DIR] [--closing-speed 0.01] [--standoff 0.1]
@@ -23,8 +23,7 @@ The JSON (one run): ``start``, ``captured``, ``capture_time_s``, ``first_contact
 ``momentum`` {``linear_before``, ``linear_after``, ``angular_before``, ``angular_after``} (chaser + target,
 world axes, about the world origin, N s and N m s, just before the first contact and ``after`` s after the
 latch), ``after`` {``base_rate_deg_s``, ``target_rate_deg_s``, ``relative_rate_deg_s``} then, and ``bag``
-(the run's rosbag2 MCAP bag: :func:`write_bag`). Bad arguments exit 2 with the reason; a run that fails
-(no grasp by the timeout) exits 1.
+(the run's rosbag2 MCAP bag: :func:`write_bag`). Bad arguments exit 2 with the reason.
 """
 
 from __future__ import annotations
@@ -52,12 +51,11 @@ class Scenario:
     overtravel: float = 0.01  # m, the closing's end past the grasp pose: the tool is pushed onto the post
     after: float = 5.0  # s, run on after the latch (or the miss)
     settle: float = 2.0  # s, the operator's ramp of the joint rates to rest after the latch (or the miss)
-    timeout: float = 60.0  # s, give up if no grasp has been commanded by then
 
     def __post_init__(self):
         if self.start not in ("planned", "naive"):
             raise ValueError(f"start must be planned or naive, not {self.start!r}")
-        for name in ("closing_speed", "standoff", "overtravel", "after", "settle", "timeout"):
+        for name in ("closing_speed", "standoff", "overtravel", "after", "settle"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a finite positive number, got {value!r}")
@@ -120,14 +118,9 @@ def run(scenario: Scenario, q0=None, base_pose=None) -> tuple[dict, Series, obje
             controller.update_command(operator if closing else np.zeros(6), "ee", now)
             rates = np.asarray(controller.step(now).joint_rates, dtype=float)
             plant.command(rates)
-            if commanded_at is None and not closing and status.position_error_m <= plant.tolerance.position_m:
-                plant.command_grasp()
+            if commanded_at is None and not closing:
+                plant.command_grasp()  # whatever the tolerance: the operator insists (the status says)
                 commanded_at = now
-            elif commanded_at is None and now > scenario.timeout:
-                raise RuntimeError(
-                    f"no grasp by {scenario.timeout:.0f} s: the tool stayed {status.position_error_m * 1e3:.1f}"
-                    " mm from the grasp pose"
-                )
         for _ in range(substeps):
             if plant.contact_record.first_time is None:
                 before = plant.total_momentum()  # the last one before the first contact
@@ -286,11 +279,7 @@ def main(args) -> int:
     except ValueError as error:
         print(f"ff capture: {error}", file=sys.stderr)
         return 2
-    try:
-        summary, series, _ = run(scenario)
-    except (ValueError, RuntimeError) as error:
-        print(f"ff capture: {error}", file=sys.stderr)
-        return 1
+    summary, series, _ = run(scenario)
     write_bag(series, bag)
     summary["bag"] = str(bag)
     text = json.dumps(summary, indent=1)

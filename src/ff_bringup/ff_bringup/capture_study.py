@@ -109,25 +109,30 @@ def plot_sweep(rows: list[dict], path: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     figure, axes = plt.subplots(2, 2, figsize=(9, 6.5))
-    for column, (key, label, rows_) in enumerate(
-        (
-            ("closing_speed_mm_s", "closing speed (mm/s)", [r for r in rows if r["lateral_error_mm"] == 0]),
-            ("lateral_error_mm", "tracking error at the closing (mm)", [r for r in rows if r["closing_speed_mm_s"] == 10]),
-        )
-    ):  # fmt: skip
-        x = [r[key] for r in rows_]
-        for row, (value, unit) in enumerate(
-            (("peak_force_n", "peak force (N)"), ("impulse_ns", "impulse (N s)"))
-        ):
-            axis = axes[row, column]
-            axis.plot(x, [r[value] for r in rows_], "o-")
-            for r in rows_:
+    speeds = [r for r in rows if r["lateral_error_mm"] == 0]
+    errors = [r for r in rows if r["closing_speed_mm_s"] == 10]
+    columns = (
+        ("closing_speed_mm_s", "commanded closing speed (mm/s); labels: speed at contact", speeds),
+        ("lateral_error_mm", "tracking error at the closing (mm), 10 mm/s", errors),
+    )
+    for column, (key, label, chosen) in enumerate(columns):
+        x = [r[key] for r in chosen]
+        axes[0, column].plot(x, [r["peak_force_n"] for r in chosen], "o-")
+        axes[0, column].set_ylabel("peak force (N)")
+        if column == 0:
+            for r in chosen:
+                axes[0, column].annotate(f"{r['first_contact_speed_mm_s']:.1f}", (r[key], r["peak_force_n"]))
+        axes[1, column].plot(x, [r["first_impact_impulse_ns"] for r in chosen], "o-", label="first impact")
+        axes[1, column].plot(x, [r["impulse_ns"] for r in chosen], "s--", label="to the latch")
+        axes[1, column].set_ylabel("impulse (N s)")
+        axes[1, column].legend()
+        for row in (0, 1):
+            for r in chosen:
                 if not r["captured"]:
-                    axis.plot(r[key], r[value], "rx", ms=10)
-            axis.set_ylabel(unit)
-            axis.set_xlabel(label)
-            axis.grid(alpha=0.3)
-    figure.suptitle("impact against closing speed and tracking error (planned start; x: not captured)")
+                    axes[row, column].axvline(r[key], color="r", lw=0.8)
+            axes[row, column].set_xlabel(label)
+            axes[row, column].grid(alpha=0.3)
+    figure.suptitle("impact against contact speed and tracking error (planned start; red: not captured)")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)

@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     ("console", "ff_console.cli"),
     ("link", "ff_bringup.link"),
     ("delay-trials", "ff_bringup.delay_trials"),
+    ("capture", "ff_bringup.capture"),
 )
 
 

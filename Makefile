@@ -47,17 +47,19 @@ test: build browser
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && \
 	  python -m pytest -q -n 2 --dist loadfile -m "not timing" test && python -m pytest -q -m timing test
 
-# `make demo URDF=path/to/robot.urdf EE_FRAME=tool0` runs it on a robot of one's own.
+# `make demo URDF=path/to/robot.urdf EE_FRAME=tool0` runs it on a robot of one's own; `make demo PLANT=mujoco`
+# on the MuJoCo plant (ff_sim's plant parameter: kinematic, the default, or mujoco; docs/physics.md).
 EE_FRAME ?= ee
+PLANT ?= kinematic
 demo: build
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m ff_bringup.teleop_demo --bag-root bags \
-	  $(if $(URDF),--urdf "$(URDF)") --ee-frame "$(EE_FRAME)"
+	  $(if $(URDF),--urdf "$(URDF)") --ee-frame "$(EE_FRAME)" --plant "$(PLANT)"
 
 # `make console URDF=path/to/robot.urdf EE_FRAME=tool0` as for make demo.
 console: build
 	@echo "console: http://127.0.0.1:8080/   (Foxglove/Lichtblick: ws://127.0.0.1:8765)"
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && ff launch install/ff_console/share/ff_console/launch/console_demo.yaml \
-	  $(if $(URDF),urdf_path:="$(abspath $(URDF))") ee_frame:="$(EE_FRAME)"
+	  $(if $(URDF),urdf_path:="$(abspath $(URDF))") ee_frame:="$(EE_FRAME)" plant:="$(PLANT)"
 
 # Operator and robot on two hosts (network namespaces, nftables): needs root, as CI has. Writes docs/faults.md.
 faults: build

@@ -250,6 +250,23 @@ def test_every_package_xml_declares_what_its_package_imports():
     assert not problems, "\n".join(sorted(problems))
 
 
+def test_plants_are_registered_from_above():
+    """ff_sim's plants are entry points (docs/architecture.md): each registered by the package
+    ``ff_kinematics.simulation.PLANTS`` names, a package that may import ff_kinematics — never the reverse."""
+    import importlib.metadata
+
+    from ff_kinematics.simulation import PLANT_ENTRY_POINTS, PLANTS
+
+    # Distribution names are normalised (ff-physics): compare them with underscores.
+    found = {
+        e.name: e.dist.name.replace("-", "_")
+        for e in importlib.metadata.entry_points(group=PLANT_ENTRY_POINTS)
+    }
+    assert found == PLANTS
+    for package in PLANTS.values():
+        assert package == "ff_kinematics" or "ff_kinematics" in ARROWS[package][1], package
+
+
 def test_keys_defined_here_are_the_mappings():
     defined = yaml.safe_load((REPO / "tools" / "rosdep.yaml").read_text())
     assert set(defined) <= set(IMPORT_KEYS.values())

@@ -281,6 +281,8 @@ def deep_json(depth: int) -> str:
 NODE_CASES = [
     # The issue's cases.
     ("ff_kinematics", "sim_node", ["-p", "max_step:=0.0"], "max_step"),
+    # Issue 19: a plant ff_sim does not have.
+    ("ff_kinematics", "sim_node", ["-p", "plant:=bullet"], "plant must be one of ('kinematic', 'mujoco')"),
     ("ff_kinematics", "kinematics_node", ["-p", "point:=[.nan, 0.0, 0.0]"], "point"),
     ("ff_teleop", "teleop_node", ["-p", "max_joint_rate:=1e9"], "max_joint_rate"),
     ("ff_planner", "planner_node", ["-p", "dt:=2"], "dt"),  # an integer for a double, above its 1 s maximum
@@ -299,10 +301,14 @@ NODE_CASES = [
 ]
 
 _NODES = [
-    ("ff_kinematics", "sim_node", ["publish_rate", "max_step", "momentum", "initial_base_pose"]),
+    ("ff_kinematics", "sim_node", ["publish_rate", "max_step", "momentum", "initial_base_pose", "plant"]),
     ("ff_kinematics", "kinematics_node", ["point", "log_throttle_period", "robot"]),
     ("ff_kinematics", "scripted_joint_motion", []),
-    ("ff_teleop", "teleop_node", ["publish_rate", "state_timeout", "max_joint_rate", "robot"]),
+    (
+        "ff_teleop",
+        "teleop_node",
+        ["publish_rate", "state_timeout", "max_joint_rate", "robot", "grasp_max_distance"],
+    ),
     ("ff_teleop", "operator_station", ["view_timeout"]),
     ("ff_planner", "planner_node", ["dt", "workers", "max_iterations", "method", "sample_starts"]),
 ]

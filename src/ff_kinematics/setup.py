@@ -27,5 +27,7 @@ setup(
             f"sim_node = {PACKAGE}.nodes.sim_node:main",
             f"scripted_joint_motion = {PACKAGE}.nodes.scripted_joint_motion:main",
         ],
+        # The plants ff_sim can run (ff_kinematics.simulation.plant_class); ff_physics registers "mujoco".
+        "ff_kinematics.plants": [f"kinematic = {PACKAGE}.simulation:Simulation"],
     },
 )

@@ -19,6 +19,7 @@ import sys
 import numpy as np
 
 from ff_kinematics.robot import FreeFloatingRobot
+from ff_kinematics.simulation import PLANTS
 
 
 @dataclasses.dataclass
@@ -116,11 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag-root", default="bags", help="directory the run's bag is written under")
     parser.add_argument("--duration", type=float, default=20.0, help="seconds of scripted motion")
+    parser.add_argument("--plant", default="kinematic", choices=tuple(PLANTS), help="ff_sim's plant")
     args = parser.parse_args(argv)
     bag_dir = pathlib.Path(args.bag_root) / datetime.datetime.now().strftime("kinematics_demo_%Y%m%d_%H%M%S")
     bag_dir.parent.mkdir(parents=True, exist_ok=True)
     description = pathlib.Path(get_package_share_directory("ff_bringup"), "launch", "kinematics_demo.yaml")
-    processes = load_description(str(description), {"bag_dir": str(bag_dir), "duration": str(args.duration)})
+    processes = load_description(
+        str(description), {"bag_dir": str(bag_dir), "duration": str(args.duration), "plant": args.plant}
+    )
     # The scripted motion exits when done and, being required, stops the rest; the timeout is a backstop.
     exit_code = Launcher(processes).run(duration=args.duration + 30.0)
     if exit_code != 0:

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
+from ff_kinematics.simulation import PLANTS
 from ff_kinematics.sources import RobotSource
 from ff_planner.cost import TrackingCost, start_near_middle
 from ff_planner.problem import PlanningProblem
@@ -338,6 +339,7 @@ def run_approach(
     duration: float,
     standoff: float,
     regions_file: pathlib.Path | None,
+    plant: str = "kinematic",
 ) -> RunSeries:
     """Launch the suite for one approach of ``source``'s robot from (q0, base_pose), record it to
     ``bag_dir``, and read it back."""
@@ -359,6 +361,7 @@ def run_approach(
         "singular_regions_file": str(regions_file or ""),
         "urdf_path": source.urdf_path,
         "ee_frame": source.ee_frame,
+        "plant": plant,
     }
     exit_code = Launcher(load_description(str(description), arguments)).run(duration=duration + 60.0)
     if exit_code != 0:
@@ -425,6 +428,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--urdf", default="", help="the chaser's URDF (root link: the base); default tecsas")
     parser.add_argument("--ee-frame", default="ee", help="the tool frame of --urdf's robot")
     parser.add_argument("--json", default="", help="also write the summaries here, with each run's bag")
+    parser.add_argument("--plant", default="kinematic", choices=tuple(PLANTS), help="ff_sim's plant")
     parser.add_argument(
         "--naive-start",
         default="",
@@ -465,7 +469,9 @@ def main(argv: list[str] | None = None) -> int:
         summaries, bags = {}, {}
         for name, (q0, base_pose) in starts.items():
             bag_dir = pathlib.Path(args.bag_root) / f"teleop_demo_{run}_{name.split()[0]}"
-            series = run_approach(bag_dir, source, q0, base_pose, args.duration, args.standoff, regions_file)
+            series = run_approach(
+                bag_dir, source, q0, base_pose, args.duration, args.standoff, regions_file, args.plant
+            )
             span, _ = series.span(constraints)
             summaries[name] = series.summary(constraints)
             bags[name] = str(bag_dir)

@@ -4,19 +4,21 @@
 arguments:
   urdf_path: ""               # the chaser's URDF (root link: the base); empty: the reference robot tecsas
   ee_frame: ee                # its tool frame
+  plant: kinematic            # ff_sim's plant: kinematic or mujoco (docs/physics.md)
   bag_dir: bags/kinematics_demo
   duration: "20.0"
 ros_arguments: [-p, 'urdf_path:="$(var urdf_path)"', -p, "ee_frame:=$(var ee_frame)"]  # every node: the one robot
 processes:
   - name: recorder
     # A new bag file every 64 MiB or 10 min (docs/bags.md): a demo's minute stays one file.
-    command: [ff, record, -o, $(var bag_dir), --max-bag-size, "67108864", --max-bag-duration, "600", --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|ff_kinematics/.*)$"]
+    command: [ff, record, -o, $(var bag_dir), --max-bag-size, "67108864", --max-bag-duration, "600", --regex, "^/(joint_states|base_pose|base_twist|target_pose|target_twist|joint_velocity_commands|tool_command|ff_sim/(contact_wrench|capture_status)|ff_kinematics/.*)$"]
     ready: "ff record: ready"
     required: false
   - name: ff_sim
     package: ff_kinematics
     executable: sim_node
     parameters: [$(find-pkg-share ff_kinematics)/config/sim.yaml]
+    ros_arguments: [-p, "plant:=$(var plant)"]
   - name: ff_kinematics
     package: ff_kinematics
     executable: kinematics_node

@@ -8,6 +8,7 @@
 arguments:
   urdf_path: ""               # the chaser's URDF (root link: the base); empty: the reference robot tecsas
   ee_frame: ee                # its tool frame
+  plant: kinematic            # ff_sim's plant: kinematic or mujoco (docs/physics.md)
   port: "8080"
   foxglove_port: "8765"
   singular_regions_file: ""   # `ff regions --robot tecsas --json` output; empty: ff_kinematics computes them (about 8 s)
@@ -16,7 +17,7 @@ processes:
     package: ff_kinematics
     executable: sim_node
     parameters: [$(find-pkg-share ff_kinematics)/config/sim.yaml]
-    ros_arguments: [-p, 'urdf_path:="$(var urdf_path)"', -p, "ee_frame:=$(var ee_frame)"]
+    ros_arguments: [-p, 'urdf_path:="$(var urdf_path)"', -p, "ee_frame:=$(var ee_frame)", -p, "plant:=$(var plant)"]
     ready: "simulating"
   - name: ff_kinematics
     package: ff_kinematics

@@ -17,6 +17,7 @@ from ff_kinematics.conventions import (
     as_vector,
     check_rigid_body_inertia,
     pose_to_se3,
+    se3_to_pose,
 )
 from ff_kinematics.robot import FreeFloatingRobot
 
@@ -71,3 +72,23 @@ def attach_target(robot: FreeFloatingRobot, target: TargetSatellite, target_in_e
     placement = pose_to_se3(target_in_ee, "target_in_ee")
     body = placement.act(pin.Inertia(target.mass, target.com, target.inertia))
     return _with_last_body(robot, body, add=True, name=f"{robot.name}+{target.name}")
+
+
+def grasped_at(
+    robot: FreeFloatingRobot, target: TargetSatellite, q, base_pose, target_pose
+) -> FreeFloatingRobot:
+    """The grasped system as captured in this state: the target held where it is relative to the tool,
+    ``target_in_ee`` = (tool pose)^-1 (target pose), both in world. What ff_kinematics and ff_teleop switch
+    to when ff_sim reports the target captured.
+
+    >>> import numpy as np
+    >>> from ff_kinematics.target import TargetSatellite
+    >>> robot, target = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
+    >>> q, base = np.zeros(7), [0, 0, 0, 0, 0, 0, 1]
+    >>> grasped = grasped_at(robot, target, q, base, robot.ee_pose(q, base))  # target frame on the tool
+    >>> round(grasped.total_mass - robot.total_mass, 9) == round(target.mass, 9)
+    True
+    """
+    tool = pose_to_se3(robot.ee_pose(q, base_pose), "tool pose")
+    held = tool.actInv(pose_to_se3(target_pose, "target_pose"))
+    return attach_target(robot, target, se3_to_pose(held))

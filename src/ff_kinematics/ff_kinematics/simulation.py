@@ -5,9 +5,15 @@ receives; the plant holds it (``command_timeout`` after which it stops the joint
 against a dead commander), saturates it at the joints' velocity limits and stops each joint at its
 position limits (a joint arrives on its stop, never past it), then advances the chaser with the momentum-conserving integrator and the target
 with Euler's equations.
+
+The plants ``ff_sim`` can run are found by name (:func:`plant_class`) among the entry points of group
+:data:`PLANT_ENTRY_POINTS`: ``kinematic`` is this module's :class:`Simulation`; a package above registers
+another (ff_physics registers ``mujoco``, its MuJoCo plant) in its own setup.py, so this layer never
+imports it (docs/architecture.md).
 """
 
 import dataclasses
+import importlib.metadata
 
 import numpy as np
 
@@ -76,6 +82,32 @@ class HeldCommand:
         if self.time - self._command_time <= self.config.command_timeout:
             return self._command
         return np.zeros(self.robot.n)
+
+
+PLANT_ENTRY_POINTS = "ff_kinematics.plants"
+"""Entry-point group of the plants: name -> a class with :class:`Simulation`'s constructor and interface."""
+PLANTS = {"kinematic": "ff_kinematics", "mujoco": "ff_physics"}
+"""The plants ``ff_sim`` offers (its ``plant`` parameter's choices) -> the package that registers each."""
+
+
+def plant_class(name: str) -> type:
+    """The plant class registered as ``name``; ValueError naming the package to build when none is.
+
+    >>> plant_class("kinematic") is Simulation
+    True
+    >>> plant_class("analytic")
+    Traceback (most recent call last):
+    ...
+    ValueError: plant 'analytic' unknown: give kinematic or mujoco
+    """
+    if name not in PLANTS:
+        raise ValueError(f"plant {name!r} unknown: give {' or '.join(PLANTS)}")
+    found = importlib.metadata.entry_points(group=PLANT_ENTRY_POINTS, name=name)
+    if not found:
+        raise ValueError(
+            f"plant {name!r} is not installed: no package registers it (build and source {PLANTS[name]})"
+        )
+    return next(iter(found)).load()
 
 
 class Simulation(HeldCommand):

@@ -1,7 +1,7 @@
 """numpy <-> message conversions: the one place that fixes the suite's conventions on the wire.
 
 - Poses are 7-vectors ``[x, y, z, qx, qy, qz, qw]`` (quaternion (x, y, z, w), as geometry_msgs).
-- Twists are 6-vectors ``[vx, vy, vz, wx, wy, wz]``.
+- Twists are 6-vectors ``[vx, vy, vz, wx, wy, wz]``; wrenches ``[fx, fy, fz, tx, ty, tz]``.
 - Joint vectors are ordered by an explicit list of joint names, never by message order.
 
 Every ``*_to_array`` validates what it reads and raises ``ValueError`` with the reason, so a node
@@ -12,12 +12,12 @@ import struct
 from collections.abc import Sequence
 
 import numpy as np
-from geometry_msgs.msg import Pose, PoseStamped, Twist, TwistStamped
+from geometry_msgs.msg import Pose, PoseStamped, Twist, TwistStamped, Wrench, WrenchStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ff_msgs.msg import Jacobian
+from ff_msgs.msg import CaptureStatus, Jacobian
 
 
 def _finite(name: str, values: np.ndarray) -> np.ndarray:
@@ -57,6 +57,40 @@ def array_to_twist(array: Sequence[float]) -> Twist:
     twist.linear.x, twist.linear.y, twist.linear.z = vx, vy, vz
     twist.angular.x, twist.angular.y, twist.angular.z = wx, wy, wz
     return twist
+
+
+def array_to_wrench(array: Sequence[float]) -> Wrench:
+    """``[fx, fy, fz, tx, ty, tz]`` (N, N m) -> Wrench."""
+    fx, fy, fz, tx, ty, tz = (float(v) for v in array)
+    wrench = Wrench()
+    wrench.force.x, wrench.force.y, wrench.force.z = fx, fy, fz
+    wrench.torque.x, wrench.torque.y, wrench.torque.z = tx, ty, tz
+    return wrench
+
+
+def wrench_to_array(wrench: Wrench | WrenchStamped) -> np.ndarray:
+    """Wrench (or WrenchStamped) -> ``[fx, fy, fz, tx, ty, tz]``, rejecting NaN and Inf.
+
+    >>> wrench_to_array(array_to_wrench([1, 2, 3, 4, 5, 6])).tolist()
+    [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    """
+    wrench = wrench.wrench if isinstance(wrench, WrenchStamped) else wrench
+    force, torque = wrench.force, wrench.torque
+    return _finite("wrench", np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z]))
+
+
+def capture_status_message(status) -> CaptureStatus:
+    """ff_physics.capture's CaptureStatus (its ``state`` a str enum, errors in SI units) -> the message
+    (header left to the caller)."""
+    return CaptureStatus(
+        state=str(getattr(status.state, "value", status.state)),
+        reason=str(status.reason),
+        position_error=float(status.position_error_m),
+        angle_error=float(status.angle_error_rad),
+        relative_speed=float(status.relative_speed_m_s),
+        relative_rate=float(status.relative_rate_rad_s),
+        in_tolerance=bool(status.in_tolerance),
+    )
 
 
 def joint_positions_to_array(message: JointState, joint_names: Sequence[str]) -> np.ndarray:

@@ -49,8 +49,9 @@ import math
 
 import numpy as np
 
-from ff_kinematics.conventions import as_pose, as_vector, brief
+from ff_kinematics.conventions import as_pose, as_vector, brief, pose_to_se3
 from ff_kinematics.parameters import check_fields, parameter
+from ff_kinematics.robot import FreeFloatingRobot
 from ff_teleop.command_age import CommandAge, staleness, went_stale_at
 from ff_teleop.resolver import Resolution, Resolver, Status
 from ff_teleop.tracking import ZERO_TWIST, RelativeReference, rotate_twist, tracking_gain, twist_in_frame_axes
@@ -124,6 +125,28 @@ class ControllerConfig:
         tracking_gain(self.tracking_gain)  # shape and positive definiteness
 
 
+@dataclasses.dataclass(frozen=True)
+class GraspConfig:
+    """When ff_teleop closes the capture tool (issue 19): on ``~/grasp``, or by itself."""
+
+    auto_capture: bool = parameter(
+        False,
+        "close the tool by itself once ff_sim's capture status is in_tolerance (false: only on ~/grasp)",
+    )
+    grasp_max_distance: float = parameter(
+        0.1,
+        "a grasp is refused while the tool origin is farther than this from the docking point: the open "
+        "tool cannot reach the fixture (nearer, outside the capture tolerance, it closes and may miss)",
+        unit="m",
+        minimum=0.0,
+        maximum=10.0,
+        exclusive_minimum=True,
+    )
+
+    def __post_init__(self):
+        check_fields(self)
+
+
 class Controller:
     """ff_teleop's safety precedence and tracking step around a :class:`~ff_teleop.resolver.Resolver`.
 
@@ -145,6 +168,8 @@ class Controller:
         """The desired end-effector pose (world) of the last tracking step; None when the last step was
         not one (jog mode, a halt)."""
         self.last_rates = np.zeros(self.robot.n)
+        self._chaser_resolver: Resolver | None = None
+        """The chaser's resolver while a target is held (:meth:`hold_target`); None: none is."""
         self._last_step: float | None = None
         self._q = self._base_pose = self._target_pose = self._target_twist = None
         self._q_time = self._base_time = -math.inf
@@ -239,6 +264,58 @@ class Controller:
             raise ValueError("no target_pose / target_twist received: cannot track")
         self.mode = mode
         self.reference_valid = False
+
+    def hold_target(self, grasped: FreeFloatingRobot) -> None:
+        """After the capture (paper section 3): resolve for the grasped system (``ff_kinematics.grasp``: the
+        last link carries the target), without the chaser-target distance barrier (the target is held), in
+        jog mode (the target moves with the tool: there is nothing left to track)."""
+        if self._chaser_resolver is None:
+            self._chaser_resolver = self.resolver
+        self.resolver = Resolver(grasped, self._chaser_resolver.config)
+        self.robot = grasped
+        self.set_mode(Mode.JOG)
+
+    def release_target(self) -> None:
+        """The latch opened: back to the chaser alone (no-op when no target is held)."""
+        if self._chaser_resolver is not None:
+            self.resolver, self._chaser_resolver = self._chaser_resolver, None
+            self.robot = self.resolver.robot
+
+    @property
+    def holding_target(self) -> bool:
+        return self._chaser_resolver is not None
+
+    def grasp_problem(self, now: float, max_distance: float) -> str:
+        """Why the tool may not be closed now (empty: it may): the arm's state unknown (missing, NaN, stale),
+        no valid target pose, or the tool origin farther than ``max_distance`` (m) from the docking point
+        (the open tool cannot reach the fixture). Closer, it closes even outside the capture tolerance, as
+        a real tool would, and may miss.
+
+        >>> from ff_kinematics import FreeFloatingRobot, TargetSatellite
+        >>> controller = Controller(Resolver(FreeFloatingRobot.reference("tecsas"), target=TargetSatellite.reference()))
+        >>> controller.grasp_problem(0.0, 0.1)
+        'the arm state is unknown: joint_states missing'
+        >>> controller.update_joint_positions([0.0] * 7, now=0.0)
+        >>> controller.update_base_pose([0, 0, 0, 0, 0, 0, 1], now=0.0)
+        >>> controller.grasp_problem(0.0, 0.1)
+        'no target pose: target_pose / target_twist missing'
+        """
+        problem = self._state_problem_at(now)
+        if problem:
+            return f"the arm state is unknown: {problem}"
+        if self._target_pose is None:
+            return f"no target pose: {self._target_problem or 'target_pose / target_twist missing'}"
+        target = (self._chaser_resolver or self.resolver).target
+        if target is None:
+            return "no target model: the controller was built without the target satellite"
+        docking = pose_to_se3(self._target_pose).act(target.docking_placement.translation)
+        distance = float(np.linalg.norm(self.robot.ee_pose(self._q, self._base_pose)[:3] - docking))
+        if distance > max_distance:
+            return (
+                f"the tool is {distance:.3f} m from the docking point, farther than grasp_max_distance "
+                f"{max_distance:g} m: the open tool cannot reach the fixture"
+            )
+        return ""
 
     def set_paused(self, paused: bool) -> None:
         self.paused = bool(paused)

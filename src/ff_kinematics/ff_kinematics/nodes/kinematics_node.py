@@ -16,6 +16,12 @@ get it too, e.g. RViz and the console), read from ``singular_regions_file`` (``f
 computed at start by the library in a child process at idle priority, so J* is served meanwhile
 (:mod:`ff_kinematics.nodes.regions_source`).
 
+After the capture (paper section 3), J* and the manipulability are the grasped system's: on a
+``ff_sim/capture_status`` (ff_msgs/CaptureStatus) saying ``captured`` the node switches to
+``ff_kinematics.grasp.grasped_at`` of the latest state (the last link carries the target, held where it is
+relative to the tool), and back to the chaser on any other state (the latch opened); each switch is
+logged.
+
 For RViz and Foxglove (:mod:`ff_kinematics.nodes.tf_publisher`): ``/robot_description`` and
 ``/target_description`` (std_msgs/String, transient local), ``/tf_static``, and on ``/tf`` every link of the
 chaser per joint state (``world`` to the root link from the paired base pose) and the target per
@@ -34,6 +40,7 @@ from visualization_msgs.msg import MarkerArray
 
 import ff_kinematics
 from ff_kinematics.conventions import as_pose, brief
+from ff_kinematics.grasp import grasped_at
 from ff_kinematics.nodes.common import REGIONS_QOS
 from ff_kinematics.nodes.node_tools import NodeSettings, ReasonLog, declare_configs, run_node
 from ff_kinematics.nodes.regions_markers import singular_region_markers
@@ -42,7 +49,7 @@ from ff_kinematics.nodes.tf_publisher import TfPublisher
 from ff_kinematics.parameters import check_fields, parameter
 from ff_kinematics.singular_regions import SingularRegions
 from ff_kinematics.sources import RobotSource, TargetSource
-from ff_msgs.msg import Jacobian
+from ff_msgs.msg import CaptureStatus, Jacobian
 from ff_msgs_py.convert import jacobian_to_msg, joint_positions_to_array, joint_state_from_cdr, pose_to_array
 
 
@@ -158,6 +165,10 @@ class KinematicsNode(Node):
         source, target, regions, settings = declare_configs(self, *CONFIGS)
         self.settings = settings
         self.robot = source.load()
+        self.satellite = target.load()
+        self.system = self.robot
+        """The robot J* is computed for: the chaser, or after the capture the grasped system."""
+        self.latest_state = self.target_pose = None  # (q, base_pose) of the latest J*; the target's pose
         self.point = np.asarray(settings.point, dtype=float)
         self.pairing = StampPairing(settings.pairing_timeout)
         # A joint state left waiting is reported once its time is up, also when nothing else arrives.
@@ -174,6 +185,7 @@ class KinematicsNode(Node):
         )
         self.tf = TfPublisher(self, self.robot, source.urdf(), target.urdf(), settings.world_frame)
         self.create_subscription(PoseStamped, "target_pose", self.on_target_pose, 10)
+        self.create_subscription(CaptureStatus, "ff_sim/capture_status", self.on_capture_status, 10)
         self.regions_pub = self.create_publisher(MarkerArray, "~/singular_regions", REGIONS_QOS)
         self.regions_job = start_regions(
             self, regions, source, self.robot, self.regions_markers, self.publish_regions
@@ -225,9 +237,23 @@ class KinematicsNode(Node):
 
     def on_target_pose(self, message: PoseStamped) -> None:
         try:
-            self.tf.publish_target(self.world_pose("target_pose", message), message.header.stamp)
+            self.target_pose = None
+            self.target_pose = self.world_pose("target_pose", message)
+            self.tf.publish_target(self.target_pose, message.header.stamp)
         except ValueError as error:
             self.reject(f"target_pose rejected: {error}")
+
+    def on_capture_status(self, message: CaptureStatus) -> None:
+        captured = message.state == CaptureStatus.CAPTURED
+        if captured and self.system is self.robot:
+            if self.latest_state is None or self.target_pose is None:
+                self.reject("captured, but no joint state or target pose yet: J* stays the chaser's")
+                return
+            self.system = grasped_at(self.robot, self.satellite, *self.latest_state, self.target_pose)
+            self.get_logger().info(f"target captured: J* of the grasped system {self.system.name}")
+        elif not captured and self.system is not self.robot:
+            self.system = self.robot
+            self.get_logger().info(f"target {message.state} ({message.reason}): J* of the chaser again")
 
     def on_joint_state(self, serialized: bytes) -> None:
         try:
@@ -269,7 +295,8 @@ class KinematicsNode(Node):
 
     def publish_jacobian(self, q: np.ndarray, base_pose: np.ndarray, header) -> None:
         """J* of the state ``q`` with the base pose of its stamp, and the /tf of that instant."""
-        jacobian = self.robot.generalized_jacobian(q, base_pose, point=self.point)
+        self.latest_state = q, base_pose
+        jacobian = self.system.generalized_jacobian(q, base_pose, point=self.point)
         singular_values = np.linalg.svd(jacobian, compute_uv=False)
         manipulability = ff_kinematics.manipulability(jacobian)
         header.frame_id = self.settings.world_frame

@@ -11,13 +11,22 @@ world axes), all stamped with that instant: the plant runs in real time (or in s
 stated bounds (positions within ff_kinematics.conventions.MAX_POSITION, the target's rates within
 ff_kinematics.target.MAX_ANGULAR_RATE and MAX_LINEAR_SPEED, joints within their limits) is refused with
 the reason and changes nothing.
+
+The ``plant`` parameter selects the plant among those registered (ff_kinematics.simulation.plant_class):
+``kinematic`` (ff_kinematics.simulation.Simulation, no contact) or ``mujoco`` (ff_physics's MuJoCo plant,
+with the capture tool; docs/physics.md). A plant with a capture tool (one that has ``capture_status``)
+also publishes, with every state, ``~/contact_wrench`` (geometry_msgs/WrenchStamped: the tool's total
+contact wrench, world axes, about the tool origin) and ``~/capture_status`` (ff_msgs/CaptureStatus), and
+closes the tool on a ``tool_command`` (ff_msgs/ToolCommand, GRASP; ff_teleop's ``~/grasp``). The
+kinematic plant publishes neither (it has no contact, so no capture state to report) and logs a
+tool command as refused.
 """
 
 import dataclasses
 import math
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -26,17 +35,30 @@ from ff_kinematics.conventions import brief
 from ff_kinematics.nodes.common import RECORDABLE_DEPTH, SERVICE_QOS
 from ff_kinematics.nodes.node_tools import NodeSettings, ReasonLog, declare_configs, run_node
 from ff_kinematics.parameters import check_fields, parameter
-from ff_kinematics.simulation import PlantConfig, Simulation
+from ff_kinematics.simulation import PLANTS, PlantConfig, plant_class
 from ff_kinematics.sources import RobotSource, TargetSource
 from ff_kinematics.target import TumblingTarget
+from ff_msgs.msg import CaptureStatus, ToolCommand
 from ff_msgs.srv import ResetSimulation
-from ff_msgs_py.convert import array_to_pose, array_to_twist, float64_multi_array_to_array
+from ff_msgs_py.convert import (
+    array_to_pose,
+    array_to_twist,
+    array_to_wrench,
+    capture_status_message,
+    float64_multi_array_to_array,
+)
 
 
 @dataclasses.dataclass(frozen=True)
 class SimNodeSettings(NodeSettings):
     """The plant's rate and its initial state (the command timeout is the plant's own, PlantConfig)."""
 
+    plant: str = parameter(
+        "kinematic",
+        "the plant: kinematic (momentum-conserving kinematics, no contact) or mujoco (MuJoCo physics, "
+        "ff_physics; docs/physics.md)",
+        choices=tuple(PLANTS),
+    )
     publish_rate: float = parameter(
         100.0, "simulation step and publication rate", unit="Hz", minimum=1.0, maximum=5000.0
     )
@@ -96,7 +118,7 @@ class SimNode(Node):
             settings.target_angular_velocity,
             settings.target_linear_velocity,
         )
-        self.sim = Simulation(
+        self.sim = plant_class(settings.plant)(
             robot,
             target,
             self.full_joint_vector(settings.initial_joint_positions),
@@ -111,12 +133,18 @@ class SimNode(Node):
         self.target_pose_pub = self.create_publisher(PoseStamped, "target_pose", RECORDABLE_DEPTH)
         self.target_twist_pub = self.create_publisher(TwistStamped, "target_twist", RECORDABLE_DEPTH)
         self.create_subscription(Float64MultiArray, "joint_velocity_commands", self.on_command, 10)
+        self.has_tool = hasattr(self.sim, "capture_status")
+        if self.has_tool:
+            self.wrench_pub = self.create_publisher(WrenchStamped, "~/contact_wrench", RECORDABLE_DEPTH)
+            self.capture_pub = self.create_publisher(CaptureStatus, "~/capture_status", RECORDABLE_DEPTH)
+        self.create_subscription(ToolCommand, "tool_command", self.on_tool_command, 10)
         self.create_service(ResetSimulation, "~/reset", self.on_reset, qos_profile=SERVICE_QOS)
         self.create_timer(1.0 / settings.publish_rate, self.on_tick)
         self.last_step = self.get_clock().now()
         self.publish_state(self.last_step)
         self.get_logger().info(
-            f"simulating {robot.n} joints {robot.joint_names} at {settings.publish_rate} Hz"
+            f"simulating {robot.n} joints {robot.joint_names} at {settings.publish_rate} Hz, "
+            f"{settings.plant} plant"
         )
 
     def full_joint_vector(self, positions) -> np.ndarray:
@@ -136,6 +164,19 @@ class SimNode(Node):
             self.sim.command(float64_multi_array_to_array(message, self.robot.n))
         except ValueError as error:
             self.reject(f"joint_velocity_commands rejected: {error}")
+
+    def on_tool_command(self, message: ToolCommand) -> None:
+        if message.command != ToolCommand.GRASP:
+            self.reject(
+                f"tool_command rejected: unknown command {message.command} (GRASP = {ToolCommand.GRASP})"
+            )
+        elif not self.has_tool:
+            self.reject(
+                f"tool_command refused: the {self.settings.plant} plant has no capture tool (plant:=mujoco)"
+            )
+        else:
+            self.sim.command_grasp()
+            self.get_logger().info(f"grasp commanded ({brief(message.reason)}): the tool closes")
 
     def on_reset(self, request: ResetSimulation.Request, response: ResetSimulation.Response):
         try:
@@ -219,6 +260,13 @@ class SimNode(Node):
         )
         joint_state.header.stamp = stamp
         self.joint_state_pub.publish(joint_state)
+        if self.has_tool:
+            wrench = WrenchStamped(wrench=array_to_wrench(self.sim.contact_wrench()))
+            wrench.header.stamp, wrench.header.frame_id = stamp, frame
+            self.wrench_pub.publish(wrench)
+            status = capture_status_message(self.sim.capture_status())
+            status.header.stamp, status.header.frame_id = stamp, frame
+            self.capture_pub.publish(status)
 
 
 def main(args=None) -> None:

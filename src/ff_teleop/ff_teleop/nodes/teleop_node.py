@@ -15,6 +15,15 @@ each joint, the smaller of ``max_joint_rate`` and the URDF's velocity limit, rad
 shows joint rates against. Services: ``~/set_mode``
 (ff_msgs/srv/SetTeleopMode: jog or track) and ``~/pause`` (std_srvs/SetBool).
 
+The grasp (issue 19): ``~/grasp`` (std_srvs/Trigger) publishes a GRASP on ``tool_command``
+(ff_msgs/ToolCommand, to ff_sim), or refuses with the reason: no capture status heard from ff_sim (a plant
+without a capture tool), the tool already closing or captured, the arm's state unknown (missing, NaN,
+stale), no target pose, or the tool farther than ``grasp_max_distance`` from the docking point. With
+``auto_capture`` the node commands it itself when ``ff_sim/capture_status`` (ff_msgs/CaptureStatus) turns
+in_tolerance. Once it says captured, the controller resolves for the grasped system (section 3,
+``ff_kinematics.grasp.grasped_at``; the status's manipulability is the grasped system's), in jog mode;
+any other state returns it to the chaser.
+
 Everything that decides is ff_teleop.controller.Controller (the safety precedence and the tracking
 step, shared with ff_planner); this node keeps only callbacks and message translation.
 """
@@ -27,17 +36,18 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 from ff_kinematics import SingularRegionDistance
 from ff_kinematics.conventions import brief
+from ff_kinematics.grasp import grasped_at
 from ff_kinematics.nodes.common import RECORDABLE_DEPTH, SERVICE_QOS
 from ff_kinematics.nodes.node_tools import NodeSettings, ReasonLog, declare_configs, run_node
 from ff_kinematics.nodes.regions_source import RegionsSettings, start_regions
 from ff_kinematics.nodes.tf_publisher import LATCHED_QOS
 from ff_kinematics.parameters import check_fields, parameter
 from ff_kinematics.sources import RobotSource, TargetSource
-from ff_msgs.msg import TeleopStatus
+from ff_msgs.msg import CaptureStatus, TeleopStatus, ToolCommand
 from ff_msgs.srv import SetTeleopMode
 from ff_msgs_py.convert import (
     array_to_pose,
@@ -48,7 +58,7 @@ from ff_msgs_py.convert import (
     twist_to_array,
 )
 from ff_teleop import COMMAND_FRAMES, ControllerConfig, Mode, Resolution, Resolver, ResolverConfig
-from ff_teleop.controller import MODES, Controller
+from ff_teleop.controller import MODES, Controller, GraspConfig
 from ff_teleop.nodes.qos import LATEST_STATE_QOS, OPERATOR_LINK_QOS
 
 
@@ -76,7 +86,15 @@ class TeleopNodeSettings(NodeSettings):
 DEADLINE_MARGIN = 1e-4
 """s past a timeout's expiry at which its command is scheduled."""
 
-CONFIGS = (RobotSource, TargetSource, ResolverConfig, ControllerConfig, RegionsSettings, TeleopNodeSettings)
+CONFIGS = (
+    RobotSource,
+    TargetSource,
+    ResolverConfig,
+    ControllerConfig,
+    GraspConfig,
+    RegionsSettings,
+    TeleopNodeSettings,
+)
 """The dataclasses teleop_node's parameters are derived from."""
 
 
@@ -85,8 +103,15 @@ class TeleopNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.default_name, **kwargs)
-        robot, target, resolver_config, controller_config, regions, settings = declare_configs(self, *CONFIGS)
-        self.settings = settings
+        robot, target, resolver_config, controller_config, grasp, regions, settings = declare_configs(
+            self, *CONFIGS
+        )
+        self.settings, self.grasp = settings, grasp
+        self.capture_state: str | None = None  # ff_sim's latest capture state (None: none heard)
+        self.grasp_commanded = False  # a GRASP sent since the tool was last open and approaching
+        # Why the latest joint state / base pose was refused (e.g. NaN; empty: it was valid). The controller
+        # goes on with the last valid one until state_timeout; a grasp is refused meanwhile.
+        self.rejected_state = {"joint_states": "", "base_pose": ""}
         self.robot, self.target = robot.load(), target.load()
         self.controller = Controller(Resolver(self.robot, resolver_config, self.target), controller_config)
         # Frame names a command may give: the world frame's own name, and "ee" or the robot's tool frame.
@@ -122,6 +147,9 @@ class TeleopNode(Node):
         self.create_subscription(TwistStamped, "target_twist", self.on_target_twist, LATEST_STATE_QOS)
         self.create_service(SetTeleopMode, "~/set_mode", self.on_set_mode, qos_profile=SERVICE_QOS)
         self.create_service(SetBool, "~/pause", self.on_pause, qos_profile=SERVICE_QOS)
+        self.create_service(Trigger, "~/grasp", self.on_grasp, qos_profile=SERVICE_QOS)
+        self.tool_pub = self.create_publisher(ToolCommand, "tool_command", 10)
+        self.create_subscription(CaptureStatus, "ff_sim/capture_status", self.on_capture_status, 10)
         # The watchdog: a command at least every 1/publish_rate (reset by every command published).
         self.watchdog_period = 1.0 / settings.publish_rate
         self.watchdog = self.create_timer(self.watchdog_period, self.publish_command)
@@ -178,16 +206,20 @@ class TeleopNode(Node):
             self.controller.update_joint_positions(
                 joint_positions_to_array(message, self.robot.joint_names), self.now()
             )
+            self.rejected_state["joint_states"] = ""
         except ValueError as error:
-            self.reject(f"joint_states rejected: {error}")
+            self.rejected_state["joint_states"] = f"joint_states rejected: {error}"
+            self.reject(self.rejected_state["joint_states"])
         if self.controller.mode is Mode.TRACK:  # the docking frame moved: a new tracking step is due
             self.command_due()
 
     def on_base_pose(self, message: PoseStamped) -> None:
         try:
             self.controller.update_base_pose(self.world_pose(message), self.now())
+            self.rejected_state["base_pose"] = ""
         except ValueError as error:
-            self.reject(f"base_pose rejected: {error}")
+            self.rejected_state["base_pose"] = f"base_pose rejected: {error}"
+            self.reject(self.rejected_state["base_pose"])
 
     def on_target_pose(self, message: PoseStamped) -> None:
         try:
@@ -243,6 +275,61 @@ class TeleopNode(Node):
         response.success, response.message = True, "paused" if request.data else "resumed"
         self.command_due()
         return response
+
+    # ------------------------------------------------------------------------------------- grasp
+    def grasp_refusal(self) -> str:
+        """Why the tool may not be closed now (empty: it may)."""
+        if self.capture_state is None:
+            return "no capture status from ff_sim: its plant has no capture tool (run it with plant:=mujoco)"
+        if self.capture_state in (CaptureStatus.CLOSING, CaptureStatus.CAPTURED):
+            return f"the tool is {self.capture_state} already"
+        rejected = "; ".join(filter(None, self.rejected_state.values()))
+        if rejected:
+            return f"the arm state is unknown: {rejected}"
+        return self.controller.grasp_problem(self.now(), self.grasp.grasp_max_distance)
+
+    def command_grasp(self, reason: str) -> None:
+        message = ToolCommand(command=ToolCommand.GRASP, reason=reason)
+        message.header.stamp = self.get_clock().now().to_msg()
+        self.tool_pub.publish(message)
+        self.grasp_commanded = True
+        self.get_logger().info(f"grasp commanded: {reason}")
+
+    def on_grasp(self, request: Trigger.Request, response: Trigger.Response):
+        refusal = self.grasp_refusal()
+        if refusal:
+            response.success, response.message = False, f"grasp refused: {refusal}"
+            self.get_logger().warning(response.message)
+            return response
+        self.command_grasp(f"~/grasp, capture state {self.capture_state}")
+        response.success, response.message = True, f"grasp commanded (capture state {self.capture_state})"
+        return response
+
+    def on_capture_status(self, message: CaptureStatus) -> None:
+        self.capture_state = message.state
+        controller = self.controller
+        if message.state == CaptureStatus.APPROACHING:
+            self.grasp_commanded = False
+        if message.state == CaptureStatus.CAPTURED and not controller.holding_target:
+            state = (controller.joint_positions, controller.base_pose, controller.target_pose)
+            if any(value is None for value in state):
+                self.reject(
+                    "captured, but the arm's or the target's state is unknown: the chaser's model stays"
+                )
+                return
+            controller.hold_target(grasped_at(self.robot, self.target, *state))
+            self.get_logger().info(f"target captured: resolving for {controller.robot.name}, jog mode")
+        elif message.state != CaptureStatus.CAPTURED and controller.holding_target:
+            controller.release_target()
+            self.get_logger().info(f"target {message.state} ({message.reason}): resolving for the chaser")
+        if (
+            self.grasp.auto_capture
+            and message.state == CaptureStatus.IN_TOLERANCE
+            and message.in_tolerance
+            and not self.grasp_commanded
+            and not self.grasp_refusal()
+        ):
+            self.command_grasp("auto_capture: inside the capture tolerance")
 
     # ----------------------------------------------------------------------------------- commands
     def command_due(self) -> None:

@@ -12,13 +12,15 @@ MuJoCo plant's ``s``: independent of the timing of either process.
 
 import numpy as np
 import pinocchio as pin
+import pytest
 import rclpy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ff_kinematics import FreeFloatingRobot
-from ff_msgs_py.convert import float64_multi_array, pose_to_array
+from ff_kinematics import FreeFloatingRobot, TargetSatellite
+from ff_msgs.msg import CaptureStatus, ToolCommand
+from ff_msgs_py.convert import float64_multi_array, pose_to_array, wrench_to_array
 from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
@@ -27,11 +29,13 @@ DIRECTION = np.array([0.06, -0.05, 0.06, 0.04, -0.06, 0.05, 0.06])  # rad/s at s
 SPEEDS = (1.0, 0.4, 0.8)  # the command sequence: speed along DIRECTION, SEGMENT seconds each
 SEGMENT = 0.6  # s
 PLANTS = ("kinematic", "mujoco")
-# Tolerances at equal path parameter, over ten times the differences measured (this test, load average 4-6:
-# base position 1.8e-6 m, base angle 6.5e-6 rad, over a base motion of 4.9 mm and 0.025 rad). The base must move thirty times the tolerance (asserted).
-POSITION_TOLERANCE = 3e-5  # m
-ANGLE_TOLERANCE = 1e-4  # rad
-OFF_PATH_TOLERANCE = 1e-5  # rad; measured 2.3e-7 (MuJoCo's velocity actuators lag a command by 1e-3 of it)
+# Tolerances at equal path parameter. Measured, this sequence: base position 5.7e-6 m and angle 6.7e-5 rad
+# in process (both plants stepped at 0.01 s); through the nodes 8.4e-6 m and 9.8e-5 rad (load average 20),
+# over a base motion of 5.1 mm and 0.026 rad. (Before the capture tool's bodies and drives' armature were
+# added to the MuJoCo model, 1.8e-6 m and 6.5e-6 rad.) The base must move thirty times the tolerance.
+POSITION_TOLERANCE = 5e-5  # m
+ANGLE_TOLERANCE = 5e-4  # rad
+OFF_PATH_TOLERANCE = 1e-5  # rad; measured 2e-11 to 2e-7 (MuJoCo's velocity actuators lag a command slightly)
 
 
 def path_parameter(q) -> tuple[float, float]:
@@ -41,7 +45,13 @@ def path_parameter(q) -> tuple[float, float]:
     return s, float(np.linalg.norm(offset - s * DIRECTION))
 
 
-def test_mujoco_plant_follows_the_kinematic_plant_on_the_same_commands():
+def stamp(message) -> int:
+    return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+
+
+@pytest.fixture(scope="module")
+def plants():
+    """Both ff_sim processes, and a node hearing their states (by stamp) and able to command them."""
     processes = {
         plant: NodeProcess.ros_node(
             "ff_kinematics",
@@ -62,55 +72,66 @@ def test_mujoco_plant_follows_the_kinematic_plant_on_the_same_commands():
     try:
         for plant, process in processes.items():
             process.wait_for_line(f"{plant} plant", timeout=60)
-        states = {plant: [] for plant in PLANTS}
-        poses = {plant: {} for plant in PLANTS}
-
-        def stamp(message):
-            return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
-
-        publishers = {}
+        heard = {"states": {plant: [] for plant in PLANTS}, "capture": [], "wrench": []}
+        heard.update({topic: {plant: {} for plant in PLANTS} for topic in ("base_pose", "target_pose")})
+        commands, tools = {}, {}
         for plant in PLANTS:
-            node.create_subscription(JointState, f"/{plant}/joint_states", states[plant].append, 1000)
             node.create_subscription(
-                PoseStamped,
-                f"/{plant}/base_pose",
-                lambda m, plant=plant: poses[plant].__setitem__(stamp(m), pose_to_array(m)),
-                1000,
+                JointState, f"/{plant}/joint_states", heard["states"][plant].append, 1000
             )
-            publishers[plant] = node.create_publisher(
+            for topic in ("base_pose", "target_pose"):
+                node.create_subscription(
+                    PoseStamped,
+                    f"/{plant}/{topic}",
+                    lambda m, by_stamp=heard[topic][plant]: by_stamp.__setitem__(stamp(m), pose_to_array(m)),
+                    1000,
+                )
+            commands[plant] = node.create_publisher(
                 Float64MultiArray, f"/{plant}/joint_velocity_commands", 10
             )
-            wait_for_subscribers(node, publishers[plant])
+            tools[plant] = node.create_publisher(ToolCommand, f"/{plant}/tool_command", 10)
+            wait_for_subscribers(node, commands[plant])
+            wait_for_subscribers(node, tools[plant])
             wait_for_publishers(node, f"/{plant}/joint_states")
-        clock = node.get_clock()
-        began = clock.now().nanoseconds * 1e-9
-
-        def command_and_check():
-            elapsed = clock.now().nanoseconds * 1e-9 - began
-            if elapsed < len(SPEEDS) * SEGMENT:
-                command = float64_multi_array(DIRECTION * SPEEDS[int(elapsed / SEGMENT)])
-                for publisher in publishers.values():
-                    publisher.publish(command)
-                return False
-            return True  # then the commands stop, and each plant halts after its command_timeout
-
-        spin_until(node, command_and_check, timeout=30, what="the command sequence")
-        # Both at rest again: a joint state with zero rates after motion.
-        spin_until(
-            node,
-            lambda: all(
-                s and np.allclose(s[-1].velocity, 0.0) and path_parameter(s[-1].position)[0] > SEGMENT
-                for s in states.values()
-            ),
-            timeout=30,
-            what="both plants at rest after the sequence",
+        node.create_subscription(
+            CaptureStatus, "/mujoco/ff_sim/capture_status", heard["capture"].append, 1000
         )
+        node.create_subscription(WrenchStamped, "/mujoco/ff_sim/contact_wrench", heard["wrench"].append, 1000)
+        wait_for_publishers(node, "/mujoco/ff_sim/capture_status")
+        yield node, processes, heard, commands, tools
     finally:
         node.destroy_node()
         rclpy.shutdown()
         for process in processes.values():
             assert process.stop() == 0, "".join(process.lines)
 
+
+def test_mujoco_plant_follows_the_kinematic_plant_on_the_same_commands(plants):
+    node, _, heard, commands, _ = plants
+    states, poses = heard["states"], heard["base_pose"]
+    clock = node.get_clock()
+    began = clock.now().nanoseconds * 1e-9
+
+    def command_and_check():
+        elapsed = clock.now().nanoseconds * 1e-9 - began
+        if elapsed < len(SPEEDS) * SEGMENT:
+            command = float64_multi_array(DIRECTION * SPEEDS[int(elapsed / SEGMENT)])
+            for publisher in commands.values():
+                publisher.publish(command)
+            return False
+        return True  # then the commands stop, and each plant halts after its command_timeout
+
+    spin_until(node, command_and_check, timeout=30, what="the command sequence")
+    # Both at rest again: a joint state with zero rates after motion.
+    spin_until(
+        node,
+        lambda: all(
+            s and np.allclose(s[-1].velocity, 0.0) and path_parameter(s[-1].position)[0] > SEGMENT
+            for s in states.values()
+        ),
+        timeout=30,
+        what="both plants at rest after the sequence",
+    )
     paths, off_paths = {}, []
     for plant in PLANTS:
         rows = []
@@ -128,7 +149,7 @@ def test_mujoco_plant_follows_the_kinematic_plant_on_the_same_commands():
     s_mujoco, pose_mujoco = paths["mujoco"]
     # Where both covered the path (moving: distinct s), the kinematic pose interpolated at MuJoCo's s.
     keep = (s_mujoco > s_kinematic[0]) & (s_mujoco < s_kinematic[-1])
-    assert keep.sum() > 100, f"only {keep.sum()} comparable states"
+    assert keep.sum() > 20, f"only {keep.sum()} comparable states"  # 170 at 100 Hz unloaded
     worst_position = worst_angle = 0.0
     for s, pose in zip(s_mujoco[keep], pose_mujoco[keep], strict=True):
         i = int(np.searchsorted(s_kinematic, s))
@@ -149,3 +170,35 @@ def test_mujoco_plant_follows_the_kinematic_plant_on_the_same_commands():
     assert turned > 30 * ANGLE_TOLERANCE and moved > 30 * POSITION_TOLERANCE, "the base barely moved"
     assert worst_position < POSITION_TOLERANCE
     assert worst_angle < ANGLE_TOLERANCE
+
+
+def test_the_mujoco_plant_publishes_its_capture_status_and_closes_on_a_tool_command(plants):
+    """The capture status's position error is the tool's distance to the grasp frame, recomputed here from
+    the published states; no contact, no wrench; a GRASP closes the MuJoCo plant's tool (it will miss: the
+    target is metres away) and is refused, with the reason, by the kinematic plant, which has no
+    capture status topic at all."""
+    node, processes, heard, _, tools = plants
+    assert node.count_publishers("/kinematic/ff_sim/capture_status") == 0
+    assert node.count_publishers("/kinematic/ff_sim/contact_wrench") == 0
+    spin_until(node, lambda: len(heard["capture"]) > 10 and heard["wrench"], what="capture statuses")
+    by_stamp = {stamp(m): m for m in heard["states"]["mujoco"]}
+    status = next(
+        m
+        for m in reversed(heard["capture"])
+        if stamp(m) in by_stamp and stamp(m) in heard["target_pose"]["mujoco"]
+    )
+    q = np.array(by_stamp[stamp(status)].position)
+    base_pose = heard["base_pose"]["mujoco"][stamp(status)]
+    target = pin.XYZQUATToSE3(heard["target_pose"]["mujoco"][stamp(status)])
+    grasp_point = (target * TargetSatellite.reference().grasp_placement).translation
+    distance = float(np.linalg.norm(ROBOT.ee_pose(q, base_pose)[:3] - grasp_point))
+    assert status.state == CaptureStatus.APPROACHING and not status.in_tolerance
+    assert status.position_error == pytest.approx(distance, abs=1e-9)
+    assert all(not np.any(wrench_to_array(m)) for m in heard["wrench"])
+    mark = processes["kinematic"].mark()
+    for publisher in tools.values():
+        publisher.publish(ToolCommand(command=ToolCommand.GRASP, reason="test"))
+    spin_until(node, lambda: heard["capture"][-1].state == CaptureStatus.CLOSING, what="the tool closing")
+    processes["kinematic"].wait_for_line(
+        "tool_command refused: the kinematic plant has no capture tool", after=mark
+    )

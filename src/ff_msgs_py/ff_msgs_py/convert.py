@@ -80,10 +80,10 @@ def wrench_to_array(wrench: Wrench | WrenchStamped) -> np.ndarray:
 
 
 def capture_status_message(status) -> CaptureStatus:
-    """ff_physics.capture's CaptureStatus (its ``state`` a str enum, errors in SI units) -> the message
+    """ff_physics.capture's CaptureStatus (its ``state`` a StrEnum, errors in SI units) -> the message
     (header left to the caller)."""
     return CaptureStatus(
-        state=str(getattr(status.state, "value", status.state)),
+        state=str(status.state),
         reason=str(status.reason),
         position_error=float(status.position_error_m),
         angle_error=float(status.angle_error_rad),

@@ -175,7 +175,11 @@ class SimNode(Node):
                 f"tool_command refused: the {self.settings.plant} plant has no capture tool (plant:=mujoco)"
             )
         else:
-            self.sim.command_grasp()
+            try:
+                self.sim.command_grasp()
+            except ValueError as error:
+                self.reject(f"tool_command refused: {error}")
+                return
             self.get_logger().info(f"grasp commanded ({brief(message.reason)}): the tool closes")
 
     def on_reset(self, request: ResetSimulation.Request, response: ResetSimulation.Response):
@@ -261,11 +265,15 @@ class SimNode(Node):
         joint_state.header.stamp = stamp
         self.joint_state_pub.publish(joint_state)
         if self.has_tool:
-            wrench = WrenchStamped(wrench=array_to_wrench(self.sim.contact_wrench()))
+            try:  # the plant refuses a state it cannot judge (a target without a grasp fixture)
+                wrench = WrenchStamped(wrench=array_to_wrench(self.sim.contact_wrench()))
+                status = capture_status_message(self.sim.capture_status())
+            except ValueError as error:
+                self.reject(f"no capture status: {error}")
+                return
             wrench.header.stamp, wrench.header.frame_id = stamp, frame
-            self.wrench_pub.publish(wrench)
-            status = capture_status_message(self.sim.capture_status())
             status.header.stamp, status.header.frame_id = stamp, frame
+            self.wrench_pub.publish(wrench)
             self.capture_pub.publish(status)
 
 

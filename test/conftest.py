@@ -37,6 +37,7 @@ TIMING_FILES = {
     "test_bag_play.py",
     "test_console.py",
     "test_console_skeleton.py",
+    "test_console_grasp.py",
     "test_kinematics_node.py",
     "test_sim_node.py",
     "test_teleop_command_age.py",

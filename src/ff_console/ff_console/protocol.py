@@ -79,7 +79,12 @@ class ResetToPlan:
     """Reset ff_sim to the last plan's start."""
 
 
-ClientMessage = Twist | SetMode | Pause | Plan | CancelPlan | ResetToPlan
+@dataclass(frozen=True)
+class Grasp:
+    """Close the capture tool: ff_teleop's ``~/grasp`` (which may refuse, saying why)."""
+
+
+ClientMessage = Twist | SetMode | Pause | Plan | CancelPlan | ResetToPlan | Grasp
 _FIELDS = {
     "twist": {"linear", "angular", "frame"},
     "mode": {"mode"},
@@ -87,6 +92,7 @@ _FIELDS = {
     "plan": set(),
     "cancel_plan": set(),
     "reset": set(),
+    "grasp": set(),
 }
 
 
@@ -117,7 +123,7 @@ def parse(text: str | bytes, limits: Limits) -> ClientMessage:
         if not isinstance(message["paused"], bool):
             raise Rejected("pause: paused must be true or false")
         return Pause(message["paused"])
-    return {"plan": Plan, "cancel_plan": CancelPlan, "reset": ResetToPlan}[kind]()
+    return {"plan": Plan, "cancel_plan": CancelPlan, "reset": ResetToPlan, "grasp": Grasp}[kind]()
 
 
 def _no_constant(name: str):

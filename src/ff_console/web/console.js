@@ -1,7 +1,7 @@
 // ff console: the live 3D scene of the chaser, the target and the singular regions; the panels; the inputs.
 // Everything comes from the console server's WebSocket (/ws): "hello" (URDFs, joint names and limits),
-// "regions", "scene" (state and what the kinematics adds), "status" (ff_teleop's), plan progress/result,
-// replies and rejections. Twists go out only while this page has focus and an input is held.
+// "regions", "scene" (state and what the kinematics adds), "status" (ff_teleop's), "capture" (ff_sim's
+// capture status and contact force), plan progress/result, replies and rejections. Twists go out only while this page has focus and an input is held.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import URDFLoader from 'urdf-loader';
@@ -39,9 +39,9 @@ const SKELETON_AXIS = 0.12;           // m, half length of a joint axis drawn wh
 
 const $ = (id) => document.getElementById(id);
 const stats = { sceneUpdates: 0, frames: 0, latencies: [], errors: [], started: performance.now() };
-const ui = { frame: 'world', mode: null, paused: false, lastStatus: null, lastStatusAt: 0, lastSceneAt: 0, statusCount: 0 };
+const ui = { frame: 'world', mode: null, paused: false, lastStatus: null, lastStatusAt: 0, lastSceneAt: 0, statusCount: 0, capture: null };
 window.ffConsole = {
-  stats, ui, ghostVisible: () => !!ghostChaser?.visible, skeleton: () => skeletonOf(chaser), lastScene: () => lastScene,
+  stats, ui, ghostVisible: () => !!ghostChaser?.visible, targetHeld: () => !!target?.userData.held, skeleton: () => skeletonOf(chaser), lastScene: () => lastScene,
 };
 
 // ------------------------------------------------------------------------------------------ the scene
@@ -98,6 +98,10 @@ const nearestPoint = sphere(0.04, 0xff4df0);
 const wristPoint = sphere(0.025, 0xff4df0);
 const nearestLine = new THREE.Line(new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(), new THREE.Vector3()]),
   new THREE.LineBasicMaterial({ color: 0xff4df0 }));
+const heldLine = new THREE.Line(new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(), new THREE.Vector3()]),
+  new THREE.LineBasicMaterial({ color: 0x3fb950 }));   // tool to docking point, while the target is held
+heldLine.visible = false;
+scene.add(heldLine);
 const circle = new THREE.LineLoop(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0xffd23f }));
 for (const object of [eeAxes, desiredAxes, dockingAxes, dockingPoint, circle]) { object.visible = false; scene.add(object); }
 for (const object of [nearestPoint, wristPoint, nearestLine]) object.visible = false;
@@ -286,6 +290,7 @@ function applyScene(message) {
     setPose(desiredAxes, message.desired_ee);
     desiredAxes.visible = ui.mode === 'track' || ui.mode === null;
     drawCircle(message.docking_circle);
+    if (heldLine.visible) heldLine.geometry.setFromPoints([eeAxes.position, dockingPoint.position]);
   }
   const near = message.nearest_region_point !== null;
   nearestPoint.visible = wristPoint.visible = nearestLine.visible = near;
@@ -474,6 +479,50 @@ function applyStatus(status) {
   showBanner();
 }
 
+// ff_sim's capture status: each error against its tolerance (a bar spanning twice the tolerance, the mark
+// at the tolerance; green inside, red outside), the plant's own verdict (in_tolerance) on the indicator,
+// the contact force while there is contact; once captured the target is drawn held (tinted, its docking
+// point joined to the tool), where the plant's target_pose puts it.
+const CAPTURE_GAUGES = [
+  ['c-position', 1000, 'mm'], ['c-angle', 1 / DEG, '°'], ['c-speed', 1000, 'mm/s'], ['c-rate', 1 / DEG, '°/s'],
+];
+function applyCapture(message) {
+  ui.capture = message;
+  $('capture-state').textContent = message.state;
+  $('capture-reason').textContent = message.reason;
+  const indicator = $('capture-indicator');
+  indicator.className = `chip ${message.in_tolerance ? 'inside' : 'outside'}`;
+  const over = [];
+  CAPTURE_GAUGES.forEach(([id, scale, unit], i) => {
+    const error = message.errors[i], bound = message.tolerances[i];
+    if (error === null || bound === null) {
+      gauge(id, error, error === null ? 'not known' : `${(scale * error).toFixed(1)} ${unit}`, 0, 0.5, 'ok');
+      return;
+    }
+    const margin = scale * (error - bound);
+    const text = margin > 0 ? `${(scale * error).toFixed(1)} ${unit}, ${margin.toFixed(1)} over`
+      : `${(scale * error).toFixed(1)} ${unit}, ${(-margin).toFixed(1)} inside`;
+    gauge(id, error, text, error / (2 * bound), 0.5, margin > 0 ? 'bad' : 'ok');
+    $(id).title = `tolerance ${(scale * bound).toFixed(1)} ${unit}`;
+    if (margin > 0) over.push(`${$(id).querySelector('.label').textContent} +${margin.toFixed(1)} ${unit}`);
+  });
+  indicator.textContent = message.in_tolerance ? 'IN TOLERANCE' : `outside tolerance${over.length ? `: ${over.join(', ')}` : ''}`;
+  const force = message.contact_force;
+  $('contact-force').textContent = force > 0
+    ? `${force.toFixed(1)} N` + (message.max_contact_force ? ` (limit ${message.max_contact_force.toFixed(0)} N)` : '')
+    : 'no contact';
+  holdTarget(message.state === 'captured');
+  showBanner();
+}
+
+function holdTarget(held) {
+  if (!target || target.userData.held === held) return;
+  target.userData.held = held;
+  target.traverse((node) => { if (node.isMesh) node.material.emissive.setHex(held ? 0x1f6f2a : 0x000000); });
+  heldLine.visible = held;
+  $('legend-held').classList.toggle('hidden', !held);
+}
+
 function showBanner() {
   const banner = $('banner');
   let severity = null, headline = '', detail = '';
@@ -484,6 +533,8 @@ function showBanner() {
     [severity, headline, detail] = ['bad', 'STALE: no status from ff_teleop', `nothing on ${'/ff_teleop/status'} for more than ${STALE_S} s`];
   } else if (now - ui.lastSceneAt > STALE_S * 1000) {
     [severity, headline, detail] = ['bad', 'STALE: no joint states', 'the scene is not live'];
+  } else if (ui.capture && ['missed', 'released'].includes(ui.capture.state)) {
+    [severity, headline, detail] = ['bad', `${ui.capture.state.toUpperCase()}: the target is not held`, ui.capture.reason];
   } else if (ui.lastStatus.code_name === 'COMMAND_STALE' && IDLE.test(ui.lastStatus.text)) {
     severity = null;                      // idle: no operator command, the arm holds still (normal)
   } else if (ui.lastStatus.code_name === 'NO_WARNING' && DROPPED.test(ui.lastStatus.text) && !IDLE.test(ui.lastStatus.text)) {
@@ -491,6 +542,9 @@ function showBanner() {
   } else if (WARNINGS[ui.lastStatus.code_name]) {
     [severity, headline] = WARNINGS[ui.lastStatus.code_name];
     detail = ui.lastStatus.text;
+  }
+  if (severity === null && ui.capture?.state === 'captured') {
+    [severity, headline, detail] = ['ok', 'CAPTURED: the target is held by the tool', ui.capture.reason];
   }
   banner.classList.toggle('hidden', severity === null);
   banner.className = `banner ${severity ?? 'hidden'}`;
@@ -638,6 +692,7 @@ window.addEventListener('keydown', (event) => {
   else if (key === 't') toggleMode();
   else if (key === 'p') togglePause();
   else if (key === 'e') toggleFrame();
+  else if (key === 'g') grasp();
 });
 window.addEventListener('keyup', (event) => {
   const key = event.key.length === 1 ? event.key.toLowerCase() : event.key;
@@ -659,6 +714,8 @@ $('btn-stop').onclick = releaseAll;
 $('btn-plan').onclick = () => send({ type: 'plan' });
 $('btn-cancel-plan').onclick = () => send({ type: 'cancel_plan' });
 $('btn-reset').onclick = () => send({ type: 'reset' });
+function grasp() { send({ type: 'grasp' }); }
+$('btn-grasp').onclick = grasp;
 
 function showPlanProgress(message) {
   const bar = $('plan-progress');
@@ -730,6 +787,7 @@ function connect() {
       case 'regions': buildRegions(message); break;
       case 'scene': pendingScene = message; ui.lastSceneAt = performance.now(); break;
       case 'status': applyStatus(message); break;
+      case 'capture': applyCapture(message); break;
       case 'plan_progress': showPlanProgress(message); break;
       case 'plan_result': showPlanResult(message); break;
       case 'reply': say(`${message.request}: ${message.message}`); break;

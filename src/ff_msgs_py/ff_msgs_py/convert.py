@@ -79,10 +79,11 @@ def wrench_to_array(wrench: Wrench | WrenchStamped) -> np.ndarray:
     return _finite("wrench", np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z]))
 
 
-def capture_status_message(status) -> CaptureStatus:
-    """ff_physics.capture's CaptureStatus (its ``state`` a StrEnum, errors in SI units) -> the message
-    (header left to the caller)."""
-    return CaptureStatus(
+def capture_status_message(status, tolerance=None) -> CaptureStatus:
+    """ff_physics.capture's CaptureStatus (its ``state`` a StrEnum, errors in SI units) and the
+    CaptureTolerance it was judged by (None: the tolerance fields stay 0) -> the message (header left to
+    the caller)."""
+    message = CaptureStatus(
         state=str(status.state),
         reason=str(status.reason),
         position_error=float(status.position_error_m),
@@ -91,6 +92,13 @@ def capture_status_message(status) -> CaptureStatus:
         relative_rate=float(status.relative_rate_rad_s),
         in_tolerance=bool(status.in_tolerance),
     )
+    if tolerance is not None:
+        message.position_tolerance = float(tolerance.position_m)
+        message.angle_tolerance = float(tolerance.angle_rad)
+        message.speed_tolerance = float(tolerance.linear_speed_m_s)
+        message.rate_tolerance = float(tolerance.angular_rate_rad_s)
+        message.max_contact_force = float(tolerance.max_contact_force_n)
+    return message
 
 
 def joint_positions_to_array(message: JointState, joint_names: Sequence[str]) -> np.ndarray:

@@ -16,3 +16,10 @@ float64 angle_error                  # rad, tool orientation to the grasp orient
 float64 relative_speed               # m/s, tool origin's velocity relative to the docking point
 float64 relative_rate                # rad/s, tool's angular velocity relative to the target's
 bool in_tolerance                    # every error within its capture tolerance
+# The capture tolerance the plant judges in_tolerance by (ff_physics.capture.CaptureTolerance), so a
+# display shows each error against its bound; 0 where a publisher does not say.
+float64 position_tolerance           # m
+float64 angle_tolerance              # rad
+float64 speed_tolerance              # m/s
+float64 rate_tolerance               # rad/s
+float64 max_contact_force            # N, the tool's limit: the latch opens above it

@@ -2,7 +2,8 @@
 
 Translation ``w/s`` ±x, ``a/d`` ±y, ``r/f`` ±z; rotation ``i/k`` ±x, ``j/l`` ±y, ``u/o`` ±z — in the
 frame the station commands in (``world`` or ``ee``, toggled with ``e``). ``space`` stops, ``t``
-toggles jog/track, ``p`` toggles pause, ``h`` prints this help, ``q`` quits.
+toggles jog/track, ``p`` toggles pause, ``g`` grasps (ff_teleop's ``~/grasp``), ``h`` prints this help,
+``q`` quits.
 """
 
 import dataclasses
@@ -18,6 +19,7 @@ ACTIONS = {
     "t": "toggle_mode",
     "p": "toggle_pause",
     "e": "toggle_frame",
+    "g": "grasp",
     "h": "help",
     "q": "quit",
 }

@@ -3,10 +3,12 @@
 Subscribes ``/robot_description`` and ``/target_description`` (std_msgs/String, transient local: the page
 draws both URDFs), ``joint_states``, ``base_pose``, ``target_pose``, ``target_twist``, ``/ff_teleop/status``,
 ``/ff_teleop/joint_rate_limits`` (the rate limits ff_teleop enforces: the page's rate bars are against
-them) and ``/ff_kinematics/singular_regions``; publishes ``/ff_teleop/twist_cmds`` (geometry_msgs/TwistStamped,
+them), ``/ff_kinematics/singular_regions``, and ff_sim's ``~/capture_status`` (ff_msgs/CaptureStatus: the
+page's capture-tolerance indicator and its captured / missed band) and ``~/contact_wrench``
+(geometry_msgs/WrenchStamped: the contact force shown while in contact); publishes ``/ff_teleop/twist_cmds`` (geometry_msgs/TwistStamped,
 frame ``world`` or ``ee``) for the page's held keys, gamepad and sliders; calls ``/ff_teleop/set_mode``,
-``/ff_teleop/pause``, the ``/ff_planner/optimize`` action (Plan, with progress) and ``/ff_sim/reset``
-(Reset to plan). The page is served on ``http://<host>:<port>/`` (:mod:`ff_console.server`), the Foxglove
+``/ff_teleop/pause``, ``/ff_teleop/grasp`` (Grasp, ``g``), the ``/ff_planner/optimize`` action (Plan, with
+progress) and ``/ff_sim/reset`` (Reset to plan). The page is served on ``http://<host>:<port>/`` (:mod:`ff_console.server`), the Foxglove
 WebSocket server on ``ws://<foxglove_host>:<foxglove_port>`` (:mod:`ff_console.nodes.foxglove_bridge`).
 
 A twist is published when a page sends one, stamped on arrival, and never repeated here: the page sends
@@ -29,15 +31,25 @@ from pathlib import Path
 
 import numpy as np
 from ament_index_python.packages import get_package_share_directory
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ff_console.protocol import CancelPlan, Limits, MotionControl, Pause, Plan, ResetToPlan, SetMode, Twist
+from ff_console.protocol import (
+    CancelPlan,
+    Grasp,
+    Limits,
+    MotionControl,
+    Pause,
+    Plan,
+    ResetToPlan,
+    SetMode,
+    Twist,
+)
 from ff_console.scene import SceneModel
 from ff_console.server import CONTROL_HOLD, LOOPBACK_HOSTS, TWIST_BURST, TWIST_RATE, ConsoleServer
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
@@ -49,9 +61,15 @@ from ff_kinematics.nodes.tf_publisher import LATCHED_QOS, ROBOT_DESCRIPTION_TOPI
 from ff_kinematics.parameters import check_fields, default_of, parameter
 from ff_kinematics.sources import RobotSource, TargetSource
 from ff_msgs.action import Optimize
-from ff_msgs.msg import TeleopStatus
+from ff_msgs.msg import CaptureStatus, TeleopStatus
 from ff_msgs.srv import ResetSimulation, SetTeleopMode
-from ff_msgs_py.convert import array_to_twist, joint_state_to_arrays, pose_to_array, twist_to_array
+from ff_msgs_py.convert import (
+    array_to_twist,
+    joint_state_to_arrays,
+    pose_to_array,
+    twist_to_array,
+    wrench_to_array,
+)
 
 STATUS_NAMES = {
     value: name
@@ -102,9 +120,9 @@ class ConsoleSettings(NodeSettings):
         default_of(TargetSource, "grasp_orientation"),
         "tool orientation relative to the docking frame at the grasp, (x, y, z, w)",
     )
-    teleop_node: str = parameter("/ff_teleop", "ff_teleop node: twist_cmds, status, set_mode, pause")
+    teleop_node: str = parameter("/ff_teleop", "ff_teleop node: twist_cmds, status, set_mode, pause, grasp")
     planner_node: str = parameter("/ff_planner", "ff_planner node: the optimize action")
-    sim_node: str = parameter("/ff_sim", "ff_sim node: reset")
+    sim_node: str = parameter("/ff_sim", "ff_sim node: reset, capture_status, contact_wrench")
 
     def __post_init__(self):
         check_fields(self)
@@ -150,6 +168,7 @@ class ConsoleNode(Node):
         self.mode_client = self.create_client(SetTeleopMode, f"{teleop}/set_mode")
         self.pause_client = self.create_client(SetBool, f"{teleop}/pause")
         self.reset_client = self.create_client(ResetSimulation, f"{sim}/reset")
+        self.grasp_client = self.create_client(Trigger, f"{teleop}/grasp")
         self.optimize_client = ActionClient(self, Optimize, f"{planner}/optimize")
         self.create_subscription(String, ROBOT_DESCRIPTION_TOPIC, self.on_robot_description, LATCHED_QOS)
         self.create_subscription(String, TARGET_DESCRIPTION_TOPIC, self.on_target_description, LATCHED_QOS)
@@ -164,6 +183,11 @@ class ConsoleNode(Node):
         self.rate_limits: JointState | None = None  # ff_teleop's enforced limits, as it published them
         self.create_subscription(JointState, f"{teleop}/joint_rate_limits", self.on_rate_limits, LATCHED_QOS)
         self.create_timer(1.0 / params["status_rate"], self.send_status)
+        self.capture: CaptureStatus | None = None
+        self.contact_force: float | None = None  # N, |force| of ff_sim's latest contact wrench
+        self.create_subscription(CaptureStatus, f"{sim}/capture_status", self.on_capture_status, 10)
+        self.create_subscription(WrenchStamped, f"{sim}/contact_wrench", self.on_contact_wrench, 10)
+        self.create_timer(1.0 / params["status_rate"], self.send_capture)
         self.create_subscription(MarkerArray, REGIONS_TOPIC, self.on_regions, REGIONS_QOS)
         self.manipulability = None
         self.create_subscription(Float64, MANIPULABILITY_TOPIC, self.on_manipulability, 10)
@@ -454,6 +478,52 @@ class ConsoleNode(Node):
             },
         )
 
+    def on_capture_status(self, message: CaptureStatus) -> None:
+        self.capture = message
+
+    def on_contact_wrench(self, message: WrenchStamped) -> None:
+        try:
+            self.contact_force = float(np.linalg.norm(wrench_to_array(message)[:3]))
+        except ValueError as error:
+            self.reject(f"contact_wrench rejected: {error}")
+
+    def send_capture(self) -> None:
+        """ff_sim's latest capture status and contact force, at status_rate (ff_sim publishes per step)."""
+        message, self.capture = self.capture, None
+        if message is None or self.server.client_count == 0:
+            return
+        finite = lambda v: v if math.isfinite(v) else None  # noqa: E731
+        bound = lambda v: v if math.isfinite(v) and v > 0 else None  # noqa: E731  (0: not given)
+        self.server.update(
+            "capture",
+            {
+                "stamp": stamp_seconds(message.header.stamp),
+                "state": message.state,
+                "reason": message.reason,
+                "in_tolerance": message.in_tolerance,
+                "errors": [
+                    finite(v)
+                    for v in (
+                        message.position_error,
+                        message.angle_error,
+                        message.relative_speed,
+                        message.relative_rate,
+                    )
+                ],
+                "tolerances": [
+                    bound(v)
+                    for v in (
+                        message.position_tolerance,
+                        message.angle_tolerance,
+                        message.speed_tolerance,
+                        message.rate_tolerance,
+                    )
+                ],
+                "contact_force": self.contact_force,
+                "max_contact_force": bound(message.max_contact_force),
+            },
+        )
+
     # -------------------------------------------------------------------------------- commands
     def on_command(self, client: int, command) -> None:
         """From the server thread: twists are published at once (publishing is thread-safe); the rest
@@ -482,6 +552,8 @@ class ConsoleNode(Node):
                 self.cancel_plan(client)
             elif isinstance(command, ResetToPlan):
                 self.reset_to_plan(client)
+            elif isinstance(command, Grasp):
+                self.call(client, "grasp", self.grasp_client, Trigger.Request())
 
     def reply(self, client: int, request: str, success: bool, message: str) -> None:
         self.server.send_to(client, "reply", {"request": request, "success": success, "message": message})

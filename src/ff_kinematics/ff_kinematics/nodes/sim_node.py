@@ -16,7 +16,7 @@ The ``plant`` parameter selects the plant among those registered (ff_kinematics.
 ``kinematic`` (ff_kinematics.simulation.Simulation, no contact) or ``mujoco`` (ff_physics's MuJoCo plant,
 with the capture tool; docs/physics.md). A plant with a capture tool (one that has ``capture_status``)
 also publishes, with every state, ``~/contact_wrench`` (geometry_msgs/WrenchStamped: the tool's total
-contact wrench, world axes, about the tool origin) and ``~/capture_status`` (ff_msgs/CaptureStatus), and
+contact wrench, world axes, about the tool origin) and ``~/capture_status`` (ff_msgs/CaptureStatus, with the plant's ``tolerance``), and
 closes the tool on a ``tool_command`` (ff_msgs/ToolCommand, GRASP; ff_teleop's ``~/grasp``). The
 kinematic plant publishes neither (it has no contact, so no capture state to report) and logs a
 tool command as refused.
@@ -267,7 +267,7 @@ class SimNode(Node):
         if self.has_tool:
             try:  # the plant refuses a state it cannot judge (a target without a grasp fixture)
                 wrench = WrenchStamped(wrench=array_to_wrench(self.sim.contact_wrench()))
-                status = capture_status_message(self.sim.capture_status())
+                status = capture_status_message(self.sim.capture_status(), self.sim.tolerance)
             except ValueError as error:
                 self.reject(f"no capture status: {error}")
                 return

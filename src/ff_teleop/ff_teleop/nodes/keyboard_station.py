@@ -1,8 +1,8 @@
 """keyboard_station: drive ff_teleop from a terminal (keys in ff_teleop.keyboard; ``h`` shows them).
 
 Publishes geometry_msgs/TwistStamped on ``/ff_teleop/twist_cmds`` at ``rate`` Hz: the twist of the
-motion key last pressed while its auto-repeat keeps arriving (``key_timeout``), zero otherwise. Mode
-and pause keys call ff_teleop's ``~/set_mode`` and ``~/pause``. Needs a terminal on stdin.
+motion key last pressed while its auto-repeat keeps arriving (``key_timeout``), zero otherwise. Mode,
+pause and grasp keys call ff_teleop's ``~/set_mode``, ``~/pause`` and ``~/grasp`` (its answer printed). Needs a terminal on stdin.
 """
 
 import select
@@ -13,7 +13,7 @@ import tty
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rclpy.node import Node
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 from ff_kinematics.nodes.node_tools import declare_configs, run_node
 from ff_msgs.srv import SetTeleopMode
@@ -36,6 +36,7 @@ class KeyboardStation(Node):
         self.publisher = self.create_publisher(TwistStamped, f"{teleop}/twist_cmds", OPERATOR_LINK_QOS)
         self.mode_client = self.create_client(SetTeleopMode, f"{teleop}/set_mode")
         self.pause_client = self.create_client(SetBool, f"{teleop}/pause")
+        self.grasp_client = self.create_client(Trigger, f"{teleop}/grasp")
         self.frame = config.frame
         self.mode = SetTeleopMode.Request.MODE_JOG
         self.paused = False
@@ -79,6 +80,15 @@ class KeyboardStation(Node):
             self.paused = not self.paused
             self.pause_client.call_async(SetBool.Request(data=self.paused))
             print("paused" if self.paused else "resumed", flush=True)
+        elif action == "grasp":
+            self.grasp_client.call_async(Trigger.Request()).add_done_callback(
+                lambda future: print(
+                    future.result().message
+                    if future.result() is not None
+                    else f"grasp: {future.exception()}",
+                    flush=True,
+                )
+            )
         elif action == "help":
             print(HELP, flush=True)
         elif action == "quit":

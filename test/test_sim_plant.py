@@ -21,6 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_msgs.msg import CaptureStatus, ToolCommand
 from ff_msgs_py.convert import float64_multi_array, pose_to_array, wrench_to_array
+from ff_physics import CaptureTolerance
 from ros_helpers import NodeProcess, spin_until, wait_for_publishers, wait_for_subscribers
 
 ROBOT = FreeFloatingRobot.reference("tecsas")
@@ -194,6 +195,17 @@ def test_the_mujoco_plant_publishes_its_capture_status_and_closes_on_a_tool_comm
     distance = float(np.linalg.norm(ROBOT.ee_pose(q, base_pose)[:3] - grasp_point))
     assert status.state == CaptureStatus.APPROACHING and not status.in_tolerance
     assert status.position_error == pytest.approx(distance, abs=1e-9)
+    # the tolerance it is judged by, as the plant's defaults (ff_physics.capture.CaptureTolerance) state it
+    tolerance = CaptureTolerance()
+    assert (status.position_tolerance, status.angle_tolerance, status.speed_tolerance) == (
+        tolerance.position_m,
+        tolerance.angle_rad,
+        tolerance.linear_speed_m_s,
+    )
+    assert (status.rate_tolerance, status.max_contact_force) == (
+        tolerance.angular_rate_rad_s,
+        tolerance.max_contact_force_n,
+    )
     assert all(not np.any(wrench_to_array(m)) for m in heard["wrench"])
     mark = processes["kinematic"].mark()
     for publisher in tools.values():

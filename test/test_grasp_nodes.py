@@ -7,6 +7,10 @@ grasped system's singular regions are compared with the chaser's (section 3: the
 not move the singular set).
 """
 
+import re
+import subprocess
+import time
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -19,6 +23,7 @@ from std_srvs.srv import Trigger
 import ff_kinematics
 from ff_kinematics import FreeFloatingRobot, TargetSatellite, attach_target
 from ff_kinematics.conventions import se3_to_pose
+from ff_kinematics.grasp import SECTION3_TOLERANCE
 from ff_kinematics.singular_regions import singular_regions
 from ff_msgs.msg import CaptureStatus, Jacobian, TeleopStatus, ToolCommand
 from ff_msgs_py.convert import array_to_pose, array_to_twist, msg_to_jacobian
@@ -29,6 +34,7 @@ SATELLITE = TargetSatellite.reference()
 Q = np.array([0.3, -0.6, 0.2, 1.4, -0.3, 0.8, 0.1])
 BASE = np.array([0.1, -0.05, 0.02, 0.0, 0.0, 0.0, 1.0])
 NO_REGIONS = ("-p", "singular_regions:=false")
+COARSE_REGIONS = ("ff", "regions", "--robot", "tecsas", "--max-step", "0.4", "--wire-spacing", "0.8")
 
 
 def target_on_the_tool(q, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -228,3 +234,36 @@ def test_the_grasped_system_has_the_chasers_singular_regions():
     chaser, after = singular_regions(robot, **settings), singular_regions(grasped, **settings)
     assert point_gap(chaser, after) < 1e-6
     assert point_gap(chaser, singular_regions(on_another_link, **settings)) > 0.05
+
+
+def test_the_node_checks_section_3_live_on_the_capture(sim, tmp_path):
+    """kinematics_node with the chaser's singular regions (coarse, `ff regions`) checks section 3 when the
+    capture status says captured: the grasped system's singularity ratio on those configurations equals the
+    chaser's within ff_kinematics.grasp.SECTION3_TOLERANCE, and they are singular for it too (ratio < 1e-6,
+    the regions' own tracing tolerance being far below)."""
+    fake, _ = sim
+    regions = tmp_path / "regions.json"
+    subprocess.run([*COARSE_REGIONS, "--json", str(regions)], check=True, capture_output=True, timeout=120)
+    process = NodeProcess.ros_node(
+        "ff_kinematics",
+        "kinematics_node",
+        "-r",
+        "__node:=section3_kinematics",
+        "-p",
+        f"singular_regions_file:={regions}",
+    )
+    try:
+        process.wait_for_line("published the singular regions", timeout=60)
+        fake.target, fake.capture = target_on_the_tool(Q), (CaptureStatus.CAPTURED, False)
+        deadline = time.monotonic() + 30.0
+        while not (lines := [line for line in process.lines if "section 3:" in line]):
+            assert time.monotonic() < deadline, "no section 3 check logged after the capture"
+            fake.publish()
+            rclpy.spin_once(fake.node, timeout_sec=0.05)
+        gap, worst = (
+            float(v) for v in re.search(r"by (\S+), within .* ratio there (\S+)\)", lines[0]).groups()
+        )
+        assert gap <= SECTION3_TOLERANCE and worst < 1e-6, lines[0]
+    finally:
+        fake.capture = (CaptureStatus.RELEASED, False)
+        process.stop()

@@ -92,3 +92,34 @@ def grasped_at(
     tool = pose_to_se3(robot.ee_pose(q, base_pose), "tool pose")
     held = tool.actInv(pose_to_se3(target_pose, "target_pose"))
     return attach_target(robot, target, se3_to_pose(held))
+
+
+SECTION3_TOLERANCE = 1e-9
+"""Largest difference of :func:`~ff_kinematics.singular_regions.columns.singularity_ratio` allowed between a
+grasped system and its chaser on the chaser's singular configurations: section 3 says the body the last
+link holds leaves L (eq. (10), columns 1..n built from the base and links 1..j-1) unchanged, so the two
+agree to rounding (measured 1.3e-16 on tecsas; the target on link n-1 instead: 0.05)."""
+
+
+def singular_set_gap(
+    chaser: FreeFloatingRobot, grasped: FreeFloatingRobot, configurations, samples: int = 200
+):
+    """Section 3 on the grasped system: the largest |singularity_ratio(grasped, q) - singularity_ratio(chaser,
+    q)| over up to ``samples`` of ``configurations`` ((K, n - 1): q_1..q_{n-1}, e.g. the chaser's singular
+    regions' ``configurations``; q_n, free, and the wheels at 0), and the largest ratio of the grasped system
+    there (near 0: they are singular for it too). (nan, nan) without configurations."""
+    import numpy as np
+
+    from ff_kinematics.singular_regions.columns import singularity_ratio
+
+    configurations = np.asarray(configurations, dtype=float)
+    if configurations.size == 0:
+        return float("nan"), float("nan")
+    picked = configurations[np.unique(np.linspace(0, len(configurations) - 1, samples).astype(int))]
+    gap = worst = 0.0
+    for joints in picked:
+        q = np.zeros(chaser.n)
+        q[: len(joints)] = joints
+        after = singularity_ratio(grasped, q)
+        gap, worst = max(gap, abs(after - singularity_ratio(chaser, q))), max(worst, after)
+    return gap, worst

@@ -20,7 +20,9 @@ After the capture (paper section 3), J* and the manipulability are the grasped s
 ``ff_sim/capture_status`` (ff_msgs/CaptureStatus) saying ``captured`` the node switches to
 ``ff_kinematics.grasp.grasped_at`` of the latest state (the last link carries the target, held where it is
 relative to the tool), and back to the chaser on any other state (the latch opened); each switch is
-logged.
+logged. On the switch it checks section 3 live when it has the chaser's singular regions: the grasped
+system's singularity ratio on their configurations against the chaser's (``ff_kinematics.grasp.
+singular_set_gap``, within ``SECTION3_TOLERANCE``), logged, as an error if not within.
 
 For RViz and Foxglove (:mod:`ff_kinematics.nodes.tf_publisher`): ``/robot_description`` and
 ``/target_description`` (std_msgs/String, transient local), ``/tf_static``, and on ``/tf`` every link of the
@@ -40,7 +42,7 @@ from visualization_msgs.msg import MarkerArray
 
 import ff_kinematics
 from ff_kinematics.conventions import as_pose, brief
-from ff_kinematics.grasp import grasped_at
+from ff_kinematics.grasp import SECTION3_TOLERANCE, grasped_at, singular_set_gap
 from ff_kinematics.nodes.common import REGIONS_QOS
 from ff_kinematics.nodes.node_tools import NodeSettings, ReasonLog, declare_configs, run_node
 from ff_kinematics.nodes.regions_markers import singular_region_markers
@@ -187,6 +189,7 @@ class KinematicsNode(Node):
         self.create_subscription(PoseStamped, "target_pose", self.on_target_pose, 10)
         self.create_subscription(CaptureStatus, "ff_sim/capture_status", self.on_capture_status, 10)
         self.regions_pub = self.create_publisher(MarkerArray, "~/singular_regions", REGIONS_QOS)
+        self.regions: SingularRegions | None = None  # the chaser's, once delivered
         self.regions_job = start_regions(
             self, regions, source, self.robot, self.regions_markers, self.publish_regions
         )
@@ -200,6 +203,7 @@ class KinematicsNode(Node):
         return singular_region_markers(self.robot, regions, self.get_clock().now().to_msg())
 
     def publish_regions(self, regions: SingularRegions, markers: MarkerArray) -> None:
+        self.regions = regions
         self.regions_pub.publish(markers)
         self.get_logger().info(
             f"published the singular regions of {regions.robot}: {len(regions.curves)} curves, "
@@ -251,9 +255,24 @@ class KinematicsNode(Node):
                 return
             self.system = grasped_at(self.robot, self.satellite, *self.latest_state, self.target_pose)
             self.get_logger().info(f"target captured: J* of the grasped system {self.system.name}")
+            self.check_section3()
         elif not captured and self.system is not self.robot:
             self.system = self.robot
             self.get_logger().info(f"target {message.state} ({message.reason}): J* of the chaser again")
+
+    def check_section3(self) -> None:
+        """Section 3, live: the grasped system's singularity ratio on the chaser's singular regions equals
+        the chaser's (ff_kinematics.grasp.singular_set_gap), logged; an error beyond SECTION3_TOLERANCE."""
+        if self.regions is None:
+            self.get_logger().info("section 3: not checked, no singular regions")
+            return
+        gap, worst = singular_set_gap(self.robot, self.system, self.regions.configurations)
+        verdict = "within" if gap <= SECTION3_TOLERANCE else "NOT within"
+        report = self.get_logger().info if gap <= SECTION3_TOLERANCE else self.get_logger().error
+        report(
+            f"section 3: the grasped system's singularity ratio on the chaser's singular regions differs from "
+            f"the chaser's by {gap:.3e}, {verdict} {SECTION3_TOLERANCE:g} (largest ratio there {worst:.3e})"
+        )
 
     def on_joint_state(self, serialized: bytes) -> None:
         try:

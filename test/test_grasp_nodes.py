@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 import ff_kinematics
 from ff_kinematics import FreeFloatingRobot, TargetSatellite, attach_target
 from ff_kinematics.conventions import se3_to_pose
-from ff_kinematics.grasp import SECTION3_TOLERANCE
+from ff_kinematics.grasp import SECTION3_TOLERANCE, singular_set_gap
 from ff_kinematics.singular_regions import singular_regions
 from ff_msgs.msg import CaptureStatus, Jacobian, TeleopStatus, ToolCommand
 from ff_msgs_py.convert import array_to_pose, array_to_twist, msg_to_jacobian
@@ -234,6 +234,9 @@ def test_the_grasped_system_has_the_chasers_singular_regions():
     chaser, after = singular_regions(robot, **settings), singular_regions(grasped, **settings)
     assert point_gap(chaser, after) < 1e-6
     assert point_gap(chaser, singular_regions(on_another_link, **settings)) > 0.05
+    # the node's live check (kinematics_node.check_section3) tells the two apart as well
+    assert singular_set_gap(robot, grasped, chaser.configurations)[0] <= SECTION3_TOLERANCE
+    assert singular_set_gap(robot, on_another_link, chaser.configurations)[0] > 1e3 * SECTION3_TOLERANCE
 
 
 def test_the_node_checks_section_3_live_on_the_capture(sim, tmp_path):

@@ -37,11 +37,15 @@ TIMING_FILES = {
     "test_bag_play.py",
     "test_console.py",
     "test_console_skeleton.py",
+    "test_console_grasp.py",
     "test_kinematics_node.py",
     "test_sim_node.py",
     "test_teleop_command_age.py",
     "test_planner_crosscheck.py",
     "test_bag_reference.py",
+    "test_link.py",
+    "test_teleop_link_delay.py",
+    "test_teleop_predictor_node.py",
 }
 
 

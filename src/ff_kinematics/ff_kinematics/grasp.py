@@ -17,6 +17,7 @@ from ff_kinematics.conventions import (
     as_vector,
     check_rigid_body_inertia,
     pose_to_se3,
+    se3_to_pose,
 )
 from ff_kinematics.robot import FreeFloatingRobot
 
@@ -71,3 +72,54 @@ def attach_target(robot: FreeFloatingRobot, target: TargetSatellite, target_in_e
     placement = pose_to_se3(target_in_ee, "target_in_ee")
     body = placement.act(pin.Inertia(target.mass, target.com, target.inertia))
     return _with_last_body(robot, body, add=True, name=f"{robot.name}+{target.name}")
+
+
+def grasped_at(
+    robot: FreeFloatingRobot, target: TargetSatellite, q, base_pose, target_pose
+) -> FreeFloatingRobot:
+    """The grasped system as captured in this state: the target held where it is relative to the tool,
+    ``target_in_ee`` = (tool pose)^-1 (target pose), both in world. What ff_kinematics and ff_teleop switch
+    to when ff_sim reports the target captured.
+
+    >>> import numpy as np
+    >>> from ff_kinematics.target import TargetSatellite
+    >>> robot, target = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
+    >>> q, base = np.zeros(7), [0, 0, 0, 0, 0, 0, 1]
+    >>> grasped = grasped_at(robot, target, q, base, robot.ee_pose(q, base))  # target frame on the tool
+    >>> round(grasped.total_mass - robot.total_mass, 9) == round(target.mass, 9)
+    True
+    """
+    tool = pose_to_se3(robot.ee_pose(q, base_pose), "tool pose")
+    held = tool.actInv(pose_to_se3(target_pose, "target_pose"))
+    return attach_target(robot, target, se3_to_pose(held))
+
+
+SECTION3_TOLERANCE = 1e-9
+"""Largest difference of :func:`~ff_kinematics.singular_regions.columns.singularity_ratio` allowed between a
+grasped system and its chaser on the chaser's singular configurations: section 3 says the body the last
+link holds leaves L (eq. (10), columns 1..n built from the base and links 1..j-1) unchanged, so the two
+agree to rounding (measured 1.3e-16 on tecsas; the target on link n-1 instead: 0.05)."""
+
+
+def singular_set_gap(
+    chaser: FreeFloatingRobot, grasped: FreeFloatingRobot, configurations, samples: int = 200
+):
+    """Section 3 on the grasped system: the largest |singularity_ratio(grasped, q) - singularity_ratio(chaser,
+    q)| over up to ``samples`` of ``configurations`` ((K, n - 1): q_1..q_{n-1}, e.g. the chaser's singular
+    regions' ``configurations``; q_n, free, and the wheels at 0), and the largest ratio of the grasped system
+    there (near 0: they are singular for it too). (nan, nan) without configurations."""
+    import numpy as np
+
+    from ff_kinematics.singular_regions.columns import singularity_ratio
+
+    configurations = np.asarray(configurations, dtype=float)
+    if configurations.size == 0:
+        return float("nan"), float("nan")
+    picked = configurations[np.unique(np.linspace(0, len(configurations) - 1, samples).astype(int))]
+    gap = worst = 0.0
+    for joints in picked:
+        q = np.zeros(chaser.n)
+        q[: len(joints)] = joints
+        after = singularity_ratio(grasped, q)
+        gap, worst = max(gap, abs(after - singularity_ratio(chaser, q))), max(worst, after)
+    return gap, worst

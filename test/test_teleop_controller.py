@@ -348,3 +348,17 @@ def test_tracking_aligns_the_target_to_the_joint_states_stamp():
     behind = pin.SE3ToXYZQUAT(pose(0.0) * TOOL_IN_TARGET)
     np.testing.assert_allclose(unstamped.desired_pose[:3], behind[:3], atol=1e-9)
     assert np.linalg.norm(on_target[:3] - behind[:3]) > 1e-3  # the test can tell the two apart
+
+
+def test_a_command_from_a_clock_ahead_does_not_block_the_next_ones():
+    """A twist stamped 1 s ahead (stale: from the future) is in effect; the next, stamped correctly but
+    earlier than it, is no out-of-order arrival to drop: it moves the arm. A zero stamp after it is
+    refused with its own reason, not dropped."""
+    c = fed()
+    c.update_command(TWIST, "world", 0.0, sent=1.0)
+    assert c.step(0.0).status is Status.COMMAND_STALE
+    c.update_command(TWIST, "world", 0.01, sent=0.01)
+    moving = c.step(0.01)
+    assert moving.status is Status.NO_WARNING and np.abs(moving.joint_rates).max() > 0
+    c.update_command(TWIST, "world", 0.02, sent=0.0)
+    assert "zero stamp" in c.step(0.02).detail

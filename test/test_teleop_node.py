@@ -251,7 +251,7 @@ def test_a_command_stamped_long_ago_never_moves_the_arm(suite, stamp_age, detail
     assert all(s.code == TeleopStatus.COMMAND_STALE for s in last), {s.text for s in last}
     # Why: the stamp, except where this (loaded) process let more than the timeout pass between twists.
     judged = [s.text for s in last if "no command for" not in s.text]
-    assert len(judged) >= 10 and all(detail in text for text in judged), set(judged)
+    assert len(judged) >= 10 and all(detail in text for text in judged), ({s.text for s in last}, set(judged))
 
 
 @pytest.mark.parametrize(

@@ -323,13 +323,19 @@ class Controller:
 
     def _superseded(self, sent: float | None, now: float) -> bool:
         """A command stamped before the one in effect, while that one is fresh by its stamp, arrived out
-        of order: the operator already replaced it, so it is dropped (a stale one in effect is replaced,
-        so that a sender whose clock jumped back gets its reason)."""
-        if sent is None or self._command_sent is None or sent >= self._command_sent:
+        of order: the operator already replaced it, so it is dropped (a stale one in effect — too old, or
+        stamped further ahead than the timeout — is replaced, so that neither a sender whose clock jumped
+        back nor one whose clock runs ahead blocks the commands after it; a zero stamp is never dropped:
+        it takes effect to be refused with its reason)."""
+        if not sent or self._command_sent is None or sent >= self._command_sent:
             return False
         config = self.config
         since = now - (self._command_sent + config.command_clock_offset)
-        return since <= config.expected_link_delay + config.incoming_command_timeout
+        return (
+            -config.incoming_command_timeout
+            <= since
+            <= config.expected_link_delay + config.incoming_command_timeout
+        )
 
     def _take_due(self, now: float) -> None:
         """The newest-stamped of the commands due by ``now`` takes effect (those it passes over would have

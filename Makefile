@@ -71,6 +71,7 @@ faults: build
 DELAY_ROUND_TRIPS ?= 0,0.6,1,2.5,7
 DELAY_RUNS ?= 20
 delay: build
+	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && python -m pytest -q -m link_timing test/test_link.py
 	$(ROS_ENV) && export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 && mkdir -p build/delay && \
 	  ff delay-trials --round-trip $(DELAY_ROUND_TRIPS) --runs $(DELAY_RUNS) --json build/delay/prediction.json && \
 	  ff delay-trials --round-trip $(DELAY_ROUND_TRIPS) --runs $(DELAY_RUNS) --no-prediction \

@@ -65,13 +65,19 @@ def _answer(request, response):
     return response
 
 
+@pytest.mark.link_timing
 def test_ff_link_delays_each_direction_by_its_own_delay_and_loses_the_set_fraction():
     """``ff link`` between two domains of this test: 200 stamped messages each way at 100 Hz, uplink held
     0.3 s and downlink 0.15 s (jitter 10 %, loss 20 %). Each message that arrives arrived within the set
     delay's range of its stamp, with a tolerance of 100 ms late (this loaded machine's scheduling and
     delivery; 5 ms early: the two clocks are one), and the number that arrived is within 4.5 binomial
     standard deviations of 80 %. Waits on the bridge's own report (nothing held) and on the counts. A
-    service of the robot side is answered on the operator side, after both delays at least."""
+    service of the robot side is answered on the operator side, after both delays at least.
+
+    Run by ``make delay``, not ``make test``: on a loaded machine the bridge itself falls behind (measured
+    at load 5-8 beside make test's other phase: held up to 0.55 s in the bridge for a 0.33 s delay, 0.93 s
+    from the sender at the 95th percentile); what the link is measured to do is reported next to every
+    result instead (``ff link``'s summary, docs/delay.md)."""
     import rclpy
     from geometry_msgs.msg import TwistStamped
     from rclpy.context import Context
@@ -138,15 +144,33 @@ def test_ff_link_delays_each_direction_by_its_own_delay_and_loses_the_set_fracti
                 30,
                 "the bridge's routes",
             )
+
+            def send(frame_id: str) -> None:
+                for publisher in publishers.values():
+                    message = TwistStamped()
+                    message.header.stamp = operator.get_clock().now().to_msg()
+                    message.header.frame_id = frame_id
+                    publisher.publish(message)
+
+            # Seen in the graph is not yet matched end to end (a sample sent before the bridge's reader
+            # matched is delivered on the match, late): the measured stream begins once a warm-up message
+            # came through each way.
+            warm_ups = 0
+
+            def came_through() -> bool:
+                nonlocal warm_ups
+                if all(any(i == "warm-up" for _, i in received[w]) for w in received):
+                    return True
+                send("warm-up")
+                warm_ups += 1
+                return False
+
+            spin(came_through, 30, "a warm-up message through each way")
             sent = 0
             next_send = time.monotonic()
             while sent < n:
                 if time.monotonic() >= next_send:
-                    for publisher in publishers.values():
-                        message = TwistStamped()
-                        message.header.stamp = operator.get_clock().now().to_msg()
-                        message.header.frame_id = str(sent)
-                        publisher.publish(message)
+                    send(str(sent))
                     sent += 1
                     next_send += 0.01
                 for each in executors:
@@ -154,7 +178,9 @@ def test_ff_link_delays_each_direction_by_its_own_delay_and_loses_the_set_fracti
             # The bridge reports every 0.1 s: wait until it holds nothing more, then for what it forwarded.
             forwarded = {}
             for way, name in (("up", "uplink"), ("down", "downlink")):
-                line = bridge.wait_for_line(rf"ff link {name}: \d+ forwarded of {n} \(\d+ lost, 0 held\)", 30)
+                line = bridge.wait_for_line(
+                    rf"ff link {name}: \d+ forwarded of {n + warm_ups} \(\d+ lost, 0 held\)", 30
+                )
                 forwarded[way] = int(line.split(": ")[1].split()[0])
             spin(
                 lambda: all(len(received[w]) >= forwarded[w] for w in received), 10, "the forwarded messages"
@@ -201,17 +227,19 @@ def test_ff_link_delays_each_direction_by_its_own_delay_and_loses_the_set_fracti
             for context in contexts:
                 context.try_shutdown()
     for way, delay in delays.items():
-        ages = np.array([age for age, _ in received[way]])
-        ids = [int(i) for _, i in received[way]]
+        measured = [(age, i) for age, i in received[way] if i != "warm-up"]
+        ages = np.array([age for age, _ in measured])
+        ids = [int(i) for _, i in measured]
         assert len(set(ids)) == len(ids), f"{way}: a message forwarded twice"
-        assert len(ids) == forwarded[way]  # DDS lost none: reliable on both sides
+        assert len(received[way]) == forwarded[way]  # DDS lost none: reliable on both sides
         assert abs(len(ids) - n * (1 - loss)) <= binomial_bound(n, loss), (way, len(ids))
         low, high = delay * (1 - jitter), delay * (1 + jitter)
         assert ages.min() >= low - 0.005 and ages.max() <= high + 0.1, (
             way,
             ages.min(),
             ages.max(),
-            bridge.lines[-4:],
+            [(i, round(a, 3)) for a, i in zip(ages, ids, strict=True) if a > high + 0.1][:20],
+            "".join(bridge.lines[-60:]),
         )
         assert np.median(ages) == pytest.approx(delay, abs=0.03), way  # uniform: median = delay
     assert bridge.process.returncode == 0, "".join(bridge.lines)

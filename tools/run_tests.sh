@@ -10,10 +10,10 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p build
 domain=${ROS_DOMAIN_ID:?run through make test}
-ROS_DOMAIN_ID=$domain nice -n 19 python -m pytest -q --durations=20 -n 2 --dist loadfile -m "not timing" test \
+ROS_DOMAIN_ID=$domain nice -n 19 python -m pytest -q --durations=20 -n 2 --dist loadfile -m "not timing and not link_timing" test \
   >build/test-cpu.log 2>&1 &
 cpu=$!
-ROS_DOMAIN_ID=$(( (domain - 1 + 50) % 232 + 1 )) python -m pytest -q --durations=20 -m timing test
+ROS_DOMAIN_ID=$(( (domain - 1 + 50) % 232 + 1 )) python -m pytest -q --durations=20 -m "timing and not link_timing" test
 timing=$?
 wait "$cpu"
 cpu_status=$?

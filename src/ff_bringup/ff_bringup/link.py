@@ -97,8 +97,15 @@ class _Direction:
         self.thread = threading.Thread(target=self._release, name=f"ff link {name}", daemon=True)
 
     def push(self, publisher, data: bytes, source_ns: int) -> None:
+        """Hold a message from the time its sender wrote it (the DDS source timestamp, this host's clock),
+        as a link delays a packet from when it left: a bridge that took it late (a stall, a backlog) does
+        not add its own lateness. Back-dated by at most the delay: a sender's clock far off cannot move a
+        message out of the line's order of arrivals by more than one delay."""
+        now = time.monotonic()
+        taken_late = (time.time_ns() - source_ns) * 1e-9 if source_ns else 0.0
+        sent = now - min(max(taken_late, 0.0), self.line.direction.delay)
         with self.changed:
-            if self.line.push((publisher, data, time.monotonic(), source_ns), time.monotonic()) is not None:
+            if self.line.push((publisher, data, now, source_ns), sent) is not None:
                 self.changed.notify()
 
     def hold(self) -> None:

@@ -46,6 +46,7 @@ TIMING_FILES = {
     "test_link.py",
     "test_teleop_link_delay.py",
     "test_teleop_predictor_node.py",
+    "test_hostile_planner.py",  # planner_node answers, cancels and stops within bounds
 }
 
 

@@ -11,18 +11,22 @@ from the grasp pose along its approach axis. The scripted operator closes that s
 on ``overtravel`` m past the grasp pose (the palm pushed onto the post, as an operator makes sure of the
 contact), drifting ``lateral_error`` m to the side (tool x) over the closing when asked; he commands the
 grasp at the closing's end, inside the capture tolerance or not (the operator insists: the capture status
-says which, and the physics decides), and from the latch (or the miss) on ramps the joint rates down to rest over ``settle`` s; the run
-goes on for ``after`` s after the latch.
+says which, and the physics decides), and from the latch (or the miss) on ramps the joint rates down to rest over ``settle`` s
+or (``stabilise``, once latched) runs ff_teleop.stabilise's law on the grasped system: the arm to rest and
+with ``tecsas_rw`` the wheels absorbing the momentum to bring the bus to rest; the run goes on for
+``after`` s after the latch.
 
     ff capture --start planned|naive --json PATH [--bag DIR] [--closing-speed 0.01] [--standoff 0.1]
-        [--lateral-error 0] [--overtravel 0.01] [--after 5] [--settle 2]
+        [--lateral-error 0] [--overtravel 0.01] [--after 5] [--settle 2] [--robot tecsas|tecsas_rw]
+        [--stabilise]
 
 The JSON (one run): ``start``, ``captured``, ``capture_time_s``, ``first_contact`` {``time_s``,
 ``relative_speed_mm_s``, ``relative_rate_deg_s``}, ``contact`` {``peak_force_n``, ``impulse_ns``,
 ``duration_s``} (the impact: from the first contact to the latch, or the run's end without one),
 ``momentum`` {``linear_before``, ``linear_after``, ``angular_before``, ``angular_after``} (chaser + target,
 world axes, about the world origin, N s and N m s, just before the first contact and ``after`` s after the
-latch), ``after`` {``base_rate_deg_s``, ``target_rate_deg_s``, ``relative_rate_deg_s``} then, and ``bag``
+latch), ``after`` {``base_rate_deg_s``, ``target_rate_deg_s``, ``relative_rate_deg_s``, and
+:func:`settled`'s} then, and ``bag``
 (the run's rosbag2 MCAP bag: :func:`write_bag`). Bad arguments exit 2 with the reason.
 """
 
@@ -36,6 +40,8 @@ import sys
 
 import numpy as np
 
+ROBOTS = ("tecsas", "tecsas_rw")
+BUS_AT_REST = 0.01  # deg/s: the bus is at rest below this base rate (stabilise with reaction wheels)
 RATE = 100.0  # Hz: ff_sim's and ff_teleop's cycle
 DT = 1.0 / RATE
 
@@ -51,10 +57,14 @@ class Scenario:
     overtravel: float = 0.01  # m, the closing's end past the grasp pose: the tool is pushed onto the post
     after: float = 5.0  # s, run on after the latch (or the miss)
     settle: float = 2.0  # s, the operator's ramp of the joint rates to rest after the latch (or the miss)
+    robot: str = "tecsas"  # the chaser: tecsas (no attitude control) or tecsas_rw (reaction wheels)
+    stabilise: bool = False  # after the latch, ff_teleop.stabilise's law instead of the ramp
 
     def __post_init__(self):
         if self.start not in ("planned", "naive"):
             raise ValueError(f"start must be planned or naive, not {self.start!r}")
+        if self.robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, not {self.robot!r}")
         for name in ("closing_speed", "standoff", "overtravel", "after", "settle"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -81,14 +91,17 @@ def run(scenario: Scenario, q0=None, base_pose=None) -> tuple[dict, Series, obje
     the end (an ff_physics.MujocoSimulation). ``q0``, ``base_pose``: the start (default the scenario's)."""
     from ff_bringup.teleop_demo import start_state
     from ff_kinematics import FreeFloatingRobot, TargetSatellite, TumblingTarget
+    from ff_kinematics.grasp import grasped_at
     from ff_physics import CaptureState, MujocoSimulation
     from ff_physics.plant import TIMESTEP
     from ff_teleop.controller import Controller, ControllerConfig, Mode
     from ff_teleop.resolver import Resolver, ResolverConfig
+    from ff_teleop.stabilise import stabilise
 
-    robot, satellite = FreeFloatingRobot.reference("tecsas"), TargetSatellite.reference()
+    robot, satellite = FreeFloatingRobot.reference(scenario.robot), TargetSatellite.reference()
     if q0 is None:
         q0, base_pose = start_configuration(scenario.start)
+    q0 = np.concatenate((q0, np.zeros(robot.n - len(q0))))  # the wheels (if any) at rest, at 0
     target_pose, spin = start_state(robot, satellite, q0, base_pose, scenario.standoff)
     plant = MujocoSimulation(robot, TumblingTarget(satellite, target_pose, spin), q0, base_pose)
     controller = Controller(Resolver(robot, ResolverConfig(), satellite), ControllerConfig())
@@ -97,6 +110,7 @@ def run(scenario: Scenario, q0=None, base_pose=None) -> tuple[dict, Series, obje
     substeps = max(1, round(DT / TIMESTEP))
     series = Series(robot.joint_names)
     before, commanded_at, ended_at, impact, rates = None, None, None, None, np.zeros(robot.n)
+    grasped, law = None, None
     while True:
         now = plant.time
         status = plant.capture_status()
@@ -106,8 +120,14 @@ def run(scenario: Scenario, q0=None, base_pose=None) -> tuple[dict, Series, obje
             ended_at = now if ended_at is None else ended_at
             if now >= ended_at + scenario.after - 1e-9:
                 break
-            # latched (or missed): the operator brings the joints to rest over ``settle`` s
-            plant.command(rates * max(0.0, 1.0 - (now - ended_at) / scenario.settle))
+            if scenario.stabilise and status.state is CaptureState.CAPTURED:
+                state = plant.state
+                if grasped is None:  # what ff_teleop switches to when ff_sim says captured
+                    grasped = grasped_at(robot, satellite, state.q, state.base_pose, plant.target.pose())
+                law = stabilise(grasped, state.q, state.base_pose, state.joint_rates, state.base_twist, DT)
+                plant.command(law.joint_rates)
+            else:  # latched (or missed): the operator brings the joints to rest over ``settle`` s
+                plant.command(rates * max(0.0, 1.0 - (now - ended_at) / scenario.settle))
         else:
             controller.update_joint_positions(plant.state.q, now)
             controller.update_base_pose(plant.state.base_pose, now)
@@ -159,10 +179,44 @@ def run(scenario: Scenario, q0=None, base_pose=None) -> tuple[dict, Series, obje
             "base_rate_deg_s": math.degrees(float(np.linalg.norm(base_rate))),
             "target_rate_deg_s": math.degrees(float(np.linalg.norm(target_rate))),
             "relative_rate_deg_s": math.degrees(float(np.linalg.norm(target_rate - base_rate))),
+            **settled(plant, series, law),
         },
         "bag": None,
     }
     return summary, series, plant
+
+
+def settled(plant, series: Series, law) -> dict:
+    """The ``after`` block's fields on what the grasped system settles to: ``law`` (``stabilise`` or
+    ``ramp``), ``rigid_rate_deg_s`` (I^-1 h from MuJoCo's state: the rate chaser + target turn at as one
+    body, the wheels locked; with tecsas and the joints at rest, the common rate), ``rate_gap_deg_s`` (the
+    base's rate's distance from it), ``bus_rest_time_s`` (s after the latch from which the base rate stays
+    below :data:`BUS_AT_REST`; None: not by the run's end), and with reaction wheels ``wheel_speed_rad_s``
+    (at the end), ``wheel_speed_limit_rad_s``, and, under the stabilise law, ``wheel_speed_needed_rad_s``
+    (to hold the bus at rest), ``wheel_speed_ratio`` (needed over limit, the largest: above 1 the wheels
+    cannot hold it) and ``bus_rate_left_deg_s`` (what they leave with the arm at rest)."""
+    rigid = plant.rigid_rate()
+    fields = {
+        "law": "stabilise" if law is not None else "ramp",
+        "rigid_rate_deg_s": math.degrees(float(np.linalg.norm(rigid))),
+        "rate_gap_deg_s": math.degrees(float(np.linalg.norm(plant.state.base_twist[3:] - rigid))),
+        "bus_rest_time_s": None,
+    }
+    if plant.latch_time is not None:
+        time, rate = np.asarray(series.time), np.degrees(np.asarray(series.base_rate))
+        moving = np.flatnonzero((time >= plant.latch_time) & (rate >= BUS_AT_REST))
+        start = np.flatnonzero(time >= plant.latch_time)[0] if len(moving) == 0 else moving[-1] + 1
+        if start < len(time):
+            fields["bus_rest_time_s"] = float(time[start] - plant.latch_time)
+    wheels = len(plant.robot.wheel_joint_names)
+    if wheels:
+        fields["wheel_speed_rad_s"] = plant.state.joint_rates[-wheels:].tolist()
+        fields["wheel_speed_limit_rad_s"] = plant.robot.velocity_limits[-wheels:].tolist()
+        if law is not None:
+            fields["wheel_speed_needed_rad_s"] = law.wheel_rates_at_rest.tolist()
+            fields["wheel_speed_ratio"] = law.wheel_speed_ratio
+            fields["bus_rate_left_deg_s"] = math.degrees(float(np.linalg.norm(law.bus_rate_left)))
+    return fields
 
 
 @dataclasses.dataclass
@@ -262,6 +316,10 @@ def register(subparsers) -> None:
     parser.add_argument("--overtravel", type=float, default=Scenario.overtravel, help="m past the grasp pose")
     parser.add_argument("--after", type=float, default=Scenario.after, help="s after the latch")
     parser.add_argument("--settle", type=float, default=Scenario.settle, help="s to bring the joints to rest")
+    parser.add_argument("--robot", choices=ROBOTS, default=Scenario.robot, help="the chaser")
+    parser.add_argument(
+        "--stabilise", action="store_true", help="after the latch, ff_teleop's stabilise law (not the ramp)"
+    )
     parser.set_defaults(func=main)
 
 
@@ -270,7 +328,7 @@ def main(args) -> int:
     try:
         scenario = Scenario(
             args.start, args.closing_speed, args.standoff, args.lateral_error, args.overtravel, args.after,
-            args.settle,
+            args.settle, args.robot, args.stabilise,
         )  # fmt: skip
         if bag.exists():
             raise ValueError(f"the bag {bag} exists already: give another --bag or remove it")

@@ -432,6 +432,20 @@ class MujocoSimulation(HeldCommand):
         linear = data.subtree_linvel[0] * self.model.body_subtreemass[0]
         return linear, data.subtree_angmom[0] + np.cross(data.subtree_com[0], linear)
 
+    def rigid_rate(self) -> np.ndarray:
+        """rad/s, world axes: I^-1 h, the rate at which chaser + target (every body) would turn as one rigid
+        body with their angular momentum h about their centre of mass (MuJoCo's subtree sums) and their
+        composite inertia I about it (the bodies' inertias moved there): after a capture with the joints
+        at rest (and no wheel spinning), the common rate of the grasped system."""
+        data, model = self._current(fixture=False), self.model
+        mujoco.mj_subtreeVel(model, data)
+        inertia = np.zeros((3, 3))
+        for body in range(1, model.nbody):
+            rotation, r = data.ximat[body].reshape(3, 3), data.xipos[body] - data.subtree_com[0]
+            inertia += rotation @ np.diag(model.body_inertia[body]) @ rotation.T
+            inertia += model.body_mass[body] * (r @ r * np.eye(3) - np.outer(r, r))
+        return np.linalg.solve(inertia, data.subtree_angmom[0])
+
     def _chaser_state(self) -> ChaserState:
         data, base, velocity = self.data, self._base_qpos, self._base_qvel
         w, x, y, z = data.qpos[base + 3 : base + 7] / np.linalg.norm(data.qpos[base + 3 : base + 7])

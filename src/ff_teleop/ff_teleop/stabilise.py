@@ -56,7 +56,9 @@ def stabilise(
     >>> q, pose, rates = np.zeros(10), [0, 0, 0, 0, 0, 0, 1], np.r_[np.zeros(7), 1.0, 0, 0]
     >>> twist = robot.base_twist(q, pose, rates)  # zero momentum: the bus counter-rotates the wheel
     >>> law = stabilise(robot, q, pose, rates, twist, 0.01)
-    >>> np.abs(law.wheel_rates_at_rest).max() < 1e-12  # zero momentum: wheels at rest, bus at rest
+    >>> bool(np.abs(law.wheel_rates_at_rest).max() < 1e-12)  # zero momentum: wheels at rest, bus at rest
+    True
+    >>> round(float(law.joint_rates[7]), 6) == round(1.0 - 0.2 / 0.0768 * 0.01, 6)  # 0.2 N m on 0.0768 kg m^2
     True
     """
     joint_rates = np.asarray(joint_rates, dtype=float)

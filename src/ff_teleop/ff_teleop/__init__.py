@@ -3,7 +3,9 @@
 :mod:`ff_teleop.controller` owns the safety precedence and the tracking step (shared with ff_planner);
 :mod:`ff_teleop.resolver` turns an end-effector twist into joint rates by the paper's eq. (3) with
 null-space objectives, damping, barriers and limits; :mod:`ff_teleop.tracking` holds the closed-loop
-correction (13) and the references it tracks. The nodes in :mod:`ff_teleop.nodes` only translate messages.
+correction (13) and the references it tracks; :mod:`ff_teleop.stabilise` the law that brings the grasped
+system to rest after a capture (the arm, and the bus with reaction wheels). The nodes in
+:mod:`ff_teleop.nodes` only translate messages.
 """
 
 from ff_teleop.controller import COMMAND_FRAMES, MODES, Controller, ControllerConfig, Mode

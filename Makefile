@@ -70,12 +70,15 @@ faults: build
 # threaded BLAS only contends for the cores, measured 4x slower on a loaded machine).
 DELAY_ROUND_TRIPS ?= 0,0.6,1,2.5,7
 DELAY_RUNS ?= 20
+DRIFT_ROUND_TRIPS ?= 0.6,1,2.5,7
 delay: build
 	$(ROS_ENV) && export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 && mkdir -p build/delay && \
 	  ff delay-trials --round-trip $(DELAY_ROUND_TRIPS) --runs $(DELAY_RUNS) --json build/delay/prediction.json && \
 	  ff delay-trials --round-trip $(DELAY_ROUND_TRIPS) --runs $(DELAY_RUNS) --no-prediction \
 	    --json build/delay/no_prediction.json && \
-	  python tools/delay_report.py build/delay/prediction.json build/delay/no_prediction.json docs/delay
+	  ff delay-trials --round-trip $(DRIFT_ROUND_TRIPS) --model-error --json build/delay/model_error.json && \
+	  python tools/delay_report.py build/delay/prediction.json build/delay/no_prediction.json \
+	    build/delay/model_error.json docs/delay
 
 # The full approach with periodic faults, 10 minutes (make soak DURATION=3600 for longer); docs/faults.md.
 DURATION ?= 600

@@ -1,8 +1,9 @@
 """`make delay`'s report: the `ff delay-trials` results with and without prediction merged into
 ``PREFIX.json``, tabulated in ``PREFIX.md`` and plotted in ``PREFIX.png`` (fraction reached and median
-time to tolerance against round trip, both curves).
+time to tolerance against round trip, both curves), with the prediction's drift under model error of
+``ff delay-trials --model-error`` (an input whose document holds ``model_error``) as a second table.
 
-    python tools/delay_report.py prediction.json no_prediction.json docs/delay
+    python tools/delay_report.py prediction.json no_prediction.json model_error.json docs/delay
 """
 
 from __future__ import annotations
@@ -16,8 +17,12 @@ def load(paths) -> tuple[list[dict], dict]:
     rows, settings = [], {}
     for path in paths:
         document = json.loads(pathlib.Path(path).read_text())
+        if "model_error" in document:
+            settings["model_error"] = document["model_error"]
+        if "results" not in document:
+            continue
         rows.extend(document["results"])
-        settings = {"operator": document["operator"], "link": document["link"]}
+        settings.update(operator=document["operator"], link=document["link"])
     rows.sort(key=lambda row: (not row["prediction"], row["round_trip_s"]))
     return rows, settings
 
@@ -58,7 +63,39 @@ def markdown(rows: list[dict], settings: dict) -> str:
     ]
     lines += ["", f"At {longest:g} s round trip: {'; '.join(said)}.", ""]
     lines += ["![fraction reached and time to tolerance against round trip](delay.png)", ""]
+    if "model_error" in settings:
+        lines += drift_table(settings["model_error"])
     return "\n".join(lines)
+
+
+def drift_table(drift: dict) -> list[str]:
+    lines = [
+        "## The prediction's drift under model error",
+        "",
+        "`ff delay-trials --model-error` (`ff_teleop.prediction.model_error_drift`): the target's predicted "
+        "present against the truth, both by Euler's equations from the same telemetry, when the predictor "
+        f"is told a spin rate off by ±{100 * drift['spin_rate_error']:g} % or its target's principal moments "
+        f"are each off by ±{100 * drift['inertia_error']:g} % (all eight sign combinations; both: all "
+        "sixteen), the worst over the signs; the docking point's position error (mm) and the target's "
+        "orientation error (deg), at the end of the downlink delay (half the round trip: the predicted "
+        "present) and of the round trip (the forecast for when a command sent now arrives). Spin: the "
+        f"demo's {drift['spin_rate_deg_s']:g} deg/s about the major axis; tumble: the same rate "
+        f"{drift['tumble_tilt_deg']:g} deg off it, so that the target nutates.",
+        "",
+        "| round trip (s) | motion | horizon (s) | spin rate: mm | deg | inertia: mm | deg | both: mm | deg |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in drift["rows"]:
+        horizon = f"{row['horizon_s']:g} ({row['horizon']})"
+        lines.append(
+            f"| {row['round_trip_s']:g} | {row['motion']} | {horizon} | "
+            + " | ".join(
+                f"{row[f'{case}_position_mm']:.2f} | {row[f'{case}_angle_deg']:.3f}"
+                for case in ("spin_rate", "inertia", "both")
+            )
+            + " |"
+        )
+    return [*lines, ""]
 
 
 def plot(rows: list[dict], path: pathlib.Path) -> None:

@@ -23,12 +23,18 @@ A run *reaches* the docking point when the tool comes within 1 cm and 3 deg of t
 docking frame (the capture tolerance until the grasp issue sets one) and stays within it for 2 s; its
 time to tolerance is when that hold began. A run that has not by ``duration`` s has not reached.
 
+``--model-error`` runs no approach: it writes the prediction's drift under model error
+(:func:`model_error_table`), the target's predicted present against the truth when the predictor's
+target inertia is off by :data:`INERTIA_ERROR` and the spin it was told by :data:`SPIN_RATE_ERROR`.
+
     ff delay-trials --round-trip 0.6,2.5 --runs 10 --json trials.json [--no-prediction] [--seed K]
+    ff delay-trials --round-trip 0.6,2.5 --model-error --json drift.json
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import pathlib
@@ -45,7 +51,7 @@ from ff_kinematics.target import TumblingTarget
 from ff_teleop.controller import Controller, ControllerConfig, Mode
 from ff_teleop.link import DelayLine, delay_summary
 from ff_teleop.operator_model import OperatorConfig, OperatorModel
-from ff_teleop.prediction import Predictor, SentCommand, Telemetry
+from ff_teleop.prediction import Predictor, SentCommand, Telemetry, model_error_drift
 from ff_teleop.resolver import Resolver, Status
 from ff_teleop.tracking import docking_frame, orientation_error_angle, quaternion_error
 
@@ -64,6 +70,13 @@ START_Q = np.array([0.392, -0.475, -0.45, 1.43, -1.133, 0.497, -1.728])
 """The demo's hand-chosen start (ff_bringup.teleop_demo.NAIVE_START)."""
 SPIN_RATE = math.radians(4.0)
 """rad/s about the target's major principal axis, as in the demo."""
+INERTIA_ERROR = 0.1
+"""The issue's target inertia error: each principal moment of the predictor's model off by ±10 %."""
+SPIN_RATE_ERROR = 0.05
+"""The issue's spin rate error: the spin the predictor is told off by ±5 %."""
+TUMBLE_TILT = math.radians(20.0)
+"""rad: the tumble of the drift table, the demo's 4 deg/s turned this far off the major axis (towards x),
+so that the target nutates and its inertia matters (a spin about a principal axis does not depend on it)."""
 MAX_EXPECTED_DELAY = 10.0
 """s: ff_teleop's bound on ``expected_link_delay``, which the uplink's largest delay must keep within."""
 
@@ -278,6 +291,58 @@ def trials(
     }
 
 
+def model_error_table(round_trips_s, scenario=None) -> dict:
+    """The prediction's drift under model error, per round trip: the docking point's position error (mm)
+    and the target's orientation error (deg) of the predicted present at the end of the downlink delay
+    (half the round trip, ``horizon`` "downlink") and of the forecast for when a command sent now arrives
+    (the full round trip, "arrival"), from the demo's target pose, for the demo's spin (``motion``
+    "spin": 4 deg/s about the major axis) and a tumble (the same rate :data:`TUMBLE_TILT` off it). Each
+    error is the worst over the signs: the spin rate ±5 % alone, each principal moment ±10 % alone (all
+    eight combinations), and both together (sixteen)."""
+    scenario = scenario or Scenario()
+    rotation = pin.XYZQUATToSE3(scenario.target_pose).rotation
+    tilted = rotation @ (SPIN_RATE * np.array([math.sin(TUMBLE_TILT), 0.0, math.cos(TUMBLE_TILT)]))
+    spins = (1.0 - SPIN_RATE_ERROR, 1.0 + SPIN_RATE_ERROR)
+    inertias = [np.array(signs) * INERTIA_ERROR + 1.0 for signs in itertools.product((-1.0, 1.0), repeat=3)]
+    cases = {
+        "spin_rate": [((1.0, 1.0, 1.0), s) for s in spins],
+        "inertia": [(i, 1.0) for i in inertias],
+        "both": [(i, s) for i in inertias for s in spins],
+    }
+    rows = []
+    for round_trip in round_trips_s:
+        horizons = (("downlink", round_trip / 2.0), ("arrival", round_trip))
+        for motion, omega in (("spin", scenario.spin), ("tumble", tilted)):
+            worst = {(h, c): [0.0, 0.0] for h, _ in horizons for c in cases}
+            for case, settings in cases.items():
+                for inertia, spin in settings:
+                    errors = model_error_drift(
+                        scenario.satellite,
+                        scenario.target_pose,
+                        omega,
+                        [t for _, t in horizons],
+                        inertia_scale=inertia,
+                        spin_scale=spin,
+                    )
+                    for (horizon, _), (position, angle) in zip(horizons, errors, strict=True):
+                        entry = worst[(horizon, case)]
+                        entry[0], entry[1] = max(entry[0], position), max(entry[1], angle)
+            for horizon, seconds in horizons:
+                row = {"round_trip_s": round_trip, "motion": motion, "horizon": horizon, "horizon_s": seconds}
+                for case in cases:
+                    position, angle = worst[(horizon, case)]
+                    row[f"{case}_position_mm"] = round(1e3 * position, 4)
+                    row[f"{case}_angle_deg"] = round(math.degrees(angle), 4)
+                rows.append(row)
+    return {
+        "spin_rate_error": SPIN_RATE_ERROR,
+        "inertia_error": INERTIA_ERROR,
+        "spin_rate_deg_s": math.degrees(SPIN_RATE),
+        "tumble_tilt_deg": math.degrees(TUMBLE_TILT),
+        "rows": rows,
+    }
+
+
 def round_trips(text: str) -> list[float]:
     values = []
     for part in text.split(","):
@@ -298,7 +363,7 @@ def register(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
     )
     parser.add_argument("--round-trip", required=True, help="S[,S...]: round-trip delays, s (half each way)")
-    parser.add_argument("--runs", type=int, required=True, help="seeded runs per round trip")
+    parser.add_argument("--runs", type=int, help="seeded runs per round trip (required unless --model-error)")
     parser.add_argument("--json", type=pathlib.Path, required=True, help="write the results here")
     parser.add_argument(
         "--no-prediction", action="store_true", help="the operator sees the delayed telemetry"
@@ -313,11 +378,26 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--duration", type=float, default=60.0, help="s before a run counts as not reached (60)"
     )
+    parser.add_argument(
+        "--model-error",
+        action="store_true",
+        help="no approach: write the prediction's drift under model error (inertia ±10 %%, spin rate ±5 %%)",
+    )
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.model_error:
+        try:
+            trips = round_trips(args.round_trip)
+        except ValueError as error:
+            print(f"ff delay-trials: {error}", file=sys.stderr)
+            return 2
+        args.json.write_text(json.dumps({"model_error": model_error_table(trips)}, indent=2) + "\n")
+        return 0
     try:
+        if args.runs is None:
+            raise ValueError("--runs is required (unless --model-error)")
         if args.runs < 1:
             raise ValueError(f"--runs must be at least 1, got {args.runs}")
         settings = [

@@ -220,3 +220,56 @@ class Predictor:
         truth = self.robot.ee_pose(telemetry.q, telemetry.base_pose)
         position = float(np.linalg.norm(prediction.ee_pose[:3] - truth[:3]))
         return position, orientation_error_angle(quaternion_error(truth[3:], prediction.ee_pose[3:]))
+
+
+def model_error_drift(
+    satellite: TargetSatellite,
+    pose,
+    angular_velocity,
+    horizons,
+    *,
+    inertia_scale=(1.0, 1.0, 1.0),
+    spin_scale: float = 1.0,
+    linear_velocity=(0.0, 0.0, 0.0),
+) -> list[tuple[float, float]]:
+    """How far the predictor's target drifts from the truth when its model is wrong: at each of
+    ``horizons`` (s after the telemetry, increasing) the docking point's position error (m) and the
+    target's orientation error (rad), both propagated by Euler's equations from the same telemetry.
+
+    The truth is ``satellite`` from ``pose`` with ``angular_velocity`` (world axes) and CoM
+    ``linear_velocity``; the predictor's model has its inertia ``D I D`` with ``D = diag(sqrt(
+    inertia_scale))`` (for a diagonal inertia, each principal moment times its factor) and the spin it
+    was told ``spin_scale`` times the true one, the CoM motion right (what :meth:`Predictor.target_at`
+    builds from a telemetry twist with that spin). Euler's equations are homogeneous in the inertia, so a
+    uniform scale changes nothing; a spin about a principal axis stays uniform whatever the moments.
+
+    >>> satellite = TargetSatellite.reference()  # docking point 0.4 m off the spin axis z
+    >>> [(p, a)] = model_error_drift(satellite, [0, 0, 0, 0, 0, 0, 1], [0, 0, 0.1], [1.0], spin_scale=1.05)
+    >>> round(p, 6), round(a, 6)  # 2 * 0.4 * sin(0.005 / 2), 0.005 rad
+    (0.002, 0.005)
+    """
+    factors = as_vector("inertia_scale", inertia_scale, 3)
+    if np.any(factors <= 0.0):
+        raise ValueError(f"inertia_scale must be positive, got {factors.tolist()}")
+    root = np.diag(np.sqrt(factors))
+    model = dataclasses.replace(satellite, inertia=root @ satellite.inertia @ root)
+    omega = as_vector("angular_velocity", angular_velocity, 3)
+    truth = TumblingTarget(satellite, pose, omega, linear_velocity)
+    predicted = TumblingTarget(model, pose, as_scalar("spin_scale", spin_scale) * omega, linear_velocity)
+    errors, elapsed = [], 0.0
+    for horizon in horizons:
+        horizon = as_scalar("horizon", horizon)
+        if horizon < elapsed:
+            raise ValueError(f"horizons must be increasing, got {horizon} after {elapsed}")
+        if horizon > elapsed:
+            truth.step(horizon - elapsed)
+            predicted.step(horizon - elapsed)
+        elapsed = horizon
+        real, guess = truth.docking_pose(), predicted.docking_pose()
+        errors.append(
+            (
+                float(np.linalg.norm(guess[:3] - real[:3])),
+                orientation_error_angle(quaternion_error(real[3:], guess[3:])),
+            )
+        )
+    return errors

@@ -10,6 +10,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from mujoco_truth import body_momentum, composite_inertia
 
 from ff_bag.messages import decoded_messages
 from ff_bringup import capture
@@ -26,32 +27,6 @@ def result(tmp_path_factory):
     bag = tmp_path_factory.mktemp("capture") / "planned"
     capture.write_bag(series, bag)
     return summary, series, plant, bag
-
-
-def body_momentum(model, data) -> tuple[np.ndarray, np.ndarray]:
-    """Total (linear, angular about the world origin) momentum, body by body: m v_c and R I R^T w + c x m v_c."""
-    linear, angular = np.zeros(3), np.zeros(3)
-    velocity = np.zeros(6)
-    for body in range(1, model.nbody):
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, velocity, 0)  # at xipos
-        rotation = data.ximat[body].reshape(3, 3)
-        p = model.body_mass[body] * velocity[3:]
-        linear += p
-        angular += rotation @ (model.body_inertia[body] * (rotation.T @ velocity[:3]))
-        angular += np.cross(data.xipos[body], p)
-    return linear, angular
-
-
-def composite_inertia(model, data) -> tuple[np.ndarray, np.ndarray]:
-    """(centre of mass, inertia about it, world axes) of every body together."""
-    mass = model.body_mass[1:]
-    com = (mass[:, None] * data.xipos[1:]).sum(axis=0) / mass.sum()
-    inertia = np.zeros((3, 3))
-    for body in range(1, model.nbody):
-        rotation, r = data.ximat[body].reshape(3, 3), data.xipos[body] - com
-        inertia += rotation @ np.diag(model.body_inertia[body]) @ rotation.T
-        inertia += model.body_mass[body] * (r @ r * np.eye(3) - np.outer(r, r))
-    return com, inertia
 
 
 def test_planned_start_captures_with_momentum_conserved(result):

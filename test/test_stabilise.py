@@ -9,6 +9,7 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from mujoco_truth import body_momentum, rigid_rate
 
 from ff_bringup import capture
 from ff_bringup.teleop_demo import IDENTITY_POSE, NAIVE_START, start_state
@@ -22,32 +23,6 @@ SPIN = {"tecsas": math.radians(4.0), "tecsas_rw": math.radians(0.5)}  # rad/s: t
 AFTER = 8.0  # s of the law after the latch
 RATE_TOLERANCE = math.radians(1e-3)  # rad/s: the common rate (some 0.5 deg/s) against I^-1 h
 MOMENTUM_TOLERANCE = 1e-3  # relative (physics.md: MuJoCo's step drifts 1e-4 of the momentum in 20 s)
-
-
-def body_momentum(model, data):
-    """(linear, angular about the world origin): m v_c and R I R^T w + c x m v_c, body by body."""
-    linear, angular, velocity = np.zeros(3), np.zeros(3), np.zeros(6)
-    for body in range(1, model.nbody):
-        mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, body, velocity, 0)
-        rotation, p = data.ximat[body].reshape(3, 3), model.body_mass[body] * velocity[3:]
-        linear += p
-        angular += rotation @ (model.body_inertia[body] * (rotation.T @ velocity[:3])) + np.cross(
-            data.xipos[body], p
-        )
-    return linear, angular
-
-
-def rigid_rate(model, data):
-    """I^-1 (h - c x p): the rate of all bodies as one, h about the world origin, I about the CoM c."""
-    linear, angular = body_momentum(model, data)
-    mass = model.body_mass[1:]
-    com = (mass[:, None] * data.xipos[1:]).sum(axis=0) / mass.sum()
-    inertia = np.zeros((3, 3))
-    for body in range(1, model.nbody):
-        rotation, r = data.ximat[body].reshape(3, 3), data.xipos[body] - com
-        inertia += rotation @ np.diag(model.body_inertia[body]) @ rotation.T
-        inertia += model.body_mass[body] * (r @ r * np.eye(3) - np.outer(r, r))
-    return np.linalg.solve(inertia, angular - np.cross(com, linear))
 
 
 def captured_and_stabilised(name):

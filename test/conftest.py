@@ -38,6 +38,7 @@ TIMING_FILES = {
     "test_console.py",
     "test_console_skeleton.py",
     "test_console_grasp.py",
+    "test_console_prediction.py",
     "test_kinematics_node.py",
     "test_sim_node.py",
     "test_teleop_command_age.py",

@@ -1,7 +1,8 @@
 // ff console: the live 3D scene of the chaser, the target and the singular regions; the panels; the inputs.
 // Everything comes from the console server's WebSocket (/ws): "hello" (URDFs, joint names and limits),
 // "regions", "scene" (state and what the kinematics adds), "status" (ff_teleop's), "capture" (ff_sim's
-// capture status and contact force), plan progress/result, replies and rejections. Twists go out only while this page has focus and an input is held.
+// capture status and contact force), "prediction" (ff_predictor's predicted present over a delayed link: the
+// scene is then drawn at it, the telemetry as a ghost), plan progress/result, replies and rejections. Twists go out only while this page has focus and an input is held.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import URDFLoader from 'urdf-loader';
@@ -11,6 +12,8 @@ const SEND_PERIOD_MS = 20;            // inputs read and handed to the twist sen
 const PANEL_PERIOD_MS = 100;           // panels (gauges, joints) at 10 Hz; the 3D scene at every update
 const STALE_S = 0.5;                  // no status / scene for this long: the banner says so
 const PLOT_WINDOW_S = 30;
+// A prediction is shown while they keep coming: until none came for this long, or for 3 of their intervals.
+const PREDICTION_STALE_S = 2.0;
 const MANIPULABILITY_FLOOR = 1e-3;    // ff_teleop's singularity barrier
 const DISTANCE_FLOOR = 0.5;           // m, section 5.2's minimum chaser-target distance
 const DEAD_ZONE = 0.15;               // gamepad sticks
@@ -42,6 +45,12 @@ const stats = { sceneUpdates: 0, frames: 0, latencies: [], errors: [], started: 
 const ui = { frame: 'world', mode: null, paused: false, lastStatus: null, lastStatusAt: 0, lastSceneAt: 0, statusCount: 0, capture: null };
 window.ffConsole = {
   stats, ui, ghostVisible: () => !!ghostChaser?.visible, targetHeld: () => !!target?.userData.held, skeleton: () => skeletonOf(chaser), lastScene: () => lastScene,
+  // for tests: the prediction shown (null: none), and where a body of the scene draws a link (world pose)
+  prediction: () => (prediction.shown ? prediction.last : null),
+  delayedGhostVisible: () => !!(delayedChaser?.visible || delayedTarget?.visible),
+  linkPose: (body, link) => worldPose({ chaser, target, delayedChaser, delayedTarget }[body]?.links[link]),
+  arrivalPose: () => (arrivalAxes.visible ? worldPose(arrivalAxes) : null),
+  series: () => series,
 };
 
 // ------------------------------------------------------------------------------------------ the scene
@@ -88,6 +97,7 @@ scene.add(grid);
 
 const loader = new URDFLoader();
 let chaser = null, target = null, ghostChaser = null, ghostTarget = null, regions = null;
+let delayedChaser = null, delayedTarget = null;   // the last telemetry, drawn as a ghost while predicting
 let jointNames = [], limits = null, rootLink = 'base_link';
 const eeAxes = axes(0.25, 1.0), desiredAxes = axes(0.35, 1.0, 0x40e0ff), dockingAxes = axes(0.15, 0.8);
 const dockingPoint = sphere(0.03, 0xffd23f);
@@ -103,7 +113,10 @@ const heldLine = new THREE.Line(new THREE.BufferGeometry().setFromPoints([new TH
 heldLine.visible = false;
 scene.add(heldLine);
 const circle = new THREE.LineLoop(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0xffd23f }));
-for (const object of [eeAxes, desiredAxes, dockingAxes, dockingPoint, circle]) { object.visible = false; scene.add(object); }
+// Where the tool will be when a command sent now arrives (the prediction's, uplink delay ahead).
+const arrivalAxes = axes(0.15, 1.0, 0xff9f1a);
+arrivalAxes.add(sphere(0.025, 0xff9f1a));
+for (const object of [eeAxes, desiredAxes, dockingAxes, dockingPoint, circle, arrivalAxes]) { object.visible = false; scene.add(object); }
 for (const object of [nearestPoint, wristPoint, nearestLine]) object.visible = false;
 
 function axes(size, opacity, tint) {
@@ -125,6 +138,14 @@ function sphere(radius, colour) {
 function setPose(object, pose) {               // pose: [x y z qx qy qz qw] in world
   object.position.set(pose[0], pose[1], pose[2]);
   object.quaternion.set(pose[3], pose[4], pose[5], pose[6]);
+}
+
+function worldPose(object) {                   // [x y z qx qy qz qw] in world, as drawn (null: none)
+  if (!object) return null;
+  object.updateWorldMatrix(true, false);
+  const position = new THREE.Vector3(), rotation = new THREE.Quaternion();
+  object.matrixWorld.decompose(position, rotation, new THREE.Vector3());
+  return [...position.toArray(), rotation.x, rotation.y, rotation.z, rotation.w];
 }
 
 function paint(robot, colour, opacity) {
@@ -170,7 +191,7 @@ function skeletonOf(robot) {
 }
 
 function buildRobots(hello) {
-  for (const object of [chaser, target, ghostChaser, ghostTarget]) if (object) scene.remove(object);
+  for (const object of [chaser, target, ghostChaser, ghostTarget, delayedChaser, delayedTarget]) if (object) scene.remove(object);
   chaser = loader.parse(hello.robot_urdf);
   paint(chaser, 0xb8c2d0, 1.0);
   addSkeleton(chaser, 0xe8eef6, 1.0);
@@ -182,8 +203,14 @@ function buildRobots(hello) {
   ghostTarget = loader.parse(hello.target_urdf);
   paint(ghostTarget, 0x7fdc7f, 0.2);
   ghostChaser.visible = ghostTarget.visible = false;
+  delayedChaser = loader.parse(hello.robot_urdf);
+  paint(delayedChaser, 0xa0b8ff, 0.3);
+  addSkeleton(delayedChaser, 0xa0b8ff, 0.6);
+  delayedTarget = loader.parse(hello.target_urdf);
+  paint(delayedTarget, 0xa0b8ff, 0.22);
+  delayedChaser.visible = delayedTarget.visible = false;
   target.visible = false;
-  scene.add(chaser, target, ghostChaser, ghostTarget);
+  scene.add(chaser, target, ghostChaser, ghostTarget, delayedChaser, delayedTarget);
   if (regions) chaser.add(regions);
   $('legend-skeleton').classList.toggle('hidden', skeletonOf(chaser).link.length === 0);
 }
@@ -273,9 +300,25 @@ function buildRegions(message) {
   if (chaser) chaser.add(regions);
 }
 
-let pendingScene = null, lastScene = null, lastPanelUpdate = 0;
+let pendingScene = null, pendingPrediction = null, lastScene = null, lastPanelUpdate = 0;
+// The telemetry: the panels always; the 3D scene, or while a prediction is shown the ghost of the delayed truth.
 function applyScene(message) {
   if (!chaser) return;
+  if (prediction.shown) drawDelayed(message); else drawState(message);
+  const now = performance.now();
+  if (now - lastPanelUpdate > PANEL_PERIOD_MS) {     // the DOM is repainted in software too: 10 Hz is plenty
+    lastPanelUpdate = now;
+    updateJoints(message.q, message.qdot, message.stamp);
+    showGauges(message);
+  }
+  record('max_rate', message.qdot ? Math.max(...message.qdot.map((v, i) => Math.abs(v) / rateLimit(i))) : null);
+  lastScene = message;
+}
+
+// The scene's live items at a state: the telemetry's ("scene"), or the predicted present ("prediction").
+let drawn = null;
+function drawState(message) {
+  drawn = message;
   setPose(chaser, message.base);
   message.q.forEach((value, index) => chaser.setJointValue(jointNames[index], value));
   setPose(eeAxes, message.ee);
@@ -300,14 +343,51 @@ function applyScene(message) {
     regionUniforms.wrist.value.fromArray(message.wrist);
     nearestLine.geometry.setFromPoints([wristPoint.position, nearestPoint.position]);
   }
+}
+
+function drawDelayed(message) {
+  setPose(delayedChaser, message.base);
+  message.q.forEach((value, index) => delayedChaser.setJointValue(jointNames[index], value));
+  delayedChaser.visible = true;
+  delayedTarget.visible = message.target !== null;
+  if (message.target !== null) setPose(delayedTarget, message.target);
+}
+
+// ff_predictor's predicted present (issue 20), while it keeps coming: the scene drawn at it, the last
+// telemetry as a ghost, the tool on the arrival of a command sent now, the delays and the prediction's error.
+const prediction = { shown: false, last: null, at: 0, timeout: PREDICTION_STALE_S };
+function applyPrediction(message) {
+  if (!chaser) return;
   const now = performance.now();
-  if (now - lastPanelUpdate > PANEL_PERIOD_MS) {     // the DOM is repainted in software too: 10 Hz is plenty
-    lastPanelUpdate = now;
-    updateJoints(message.q, message.qdot, message.stamp);
-    showGauges(message);
-  }
-  record('max_rate', message.qdot ? Math.max(...message.qdot.map((v, i) => Math.abs(v) / rateLimit(i))) : null);
-  lastScene = message;
+  if (prediction.last) prediction.timeout = Math.max(PREDICTION_STALE_S, (3 * (now - prediction.at)) / 1000);
+  Object.assign(prediction, { last: message, at: now });
+  showPrediction(true);
+  drawState(message);
+  if (lastScene) drawDelayed(lastScene);
+  setPose(arrivalAxes, message.ee_at_arrival);
+  const [down, up] = [message.downlink_delay, message.uplink_delay];
+  $('link-delays').textContent = `downlink ${down.toFixed(3)} s · uplink ${up.toFixed(3)} s · round trip ${(down + up).toFixed(3)} s`;
+  $('prediction-error').textContent = message.position_error === null ? 'not checked yet'
+    : `${(1000 * message.position_error).toFixed(1)} mm, ${(message.orientation_error / DEG).toFixed(2)}°`;
+  $('predicted-status').textContent = `${message.status} (${message.mode})`;
+  record('prediction_error', message.position_error);
+  record('downlink', down);
+}
+
+function showPrediction(shown) {
+  if (prediction.shown === shown) return;
+  prediction.shown = shown;
+  arrivalAxes.visible = shown;
+  for (const id of ['prediction-panel', 'legend-delayed', 'legend-arrival']) $(id).classList.toggle('hidden', !shown);
+  if (shown) return;
+  delayedChaser.visible = delayedTarget.visible = false;
+  prediction.last = null;
+  for (const name of ['prediction_error', 'downlink']) series[name].length = 0;
+  if (lastScene) drawState(lastScene);
+}
+
+function checkPrediction() {
+  if (prediction.shown && performance.now() - prediction.at > prediction.timeout * 1000) showPrediction(false);
 }
 
 function drawCircle(c) {
@@ -328,10 +408,10 @@ function drawCircle(c) {
 // Views: the orbit camera, or the chaser's: from behind the arm mount, toward the target.
 let view = 'orbit';
 function chaserView() {
-  if (!chaser || !lastScene) return;
-  const base = new THREE.Vector3(...lastScene.base.slice(0, 3));
-  const look = lastScene.target ? new THREE.Vector3(...lastScene.target.slice(0, 3)) : base.clone().add(new THREE.Vector3(3, 0, 0));
-  const rotation = new THREE.Quaternion(...lastScene.base.slice(3));
+  if (!chaser || !drawn) return;
+  const base = new THREE.Vector3(...drawn.base.slice(0, 3));
+  const look = drawn.target ? new THREE.Vector3(...drawn.target.slice(0, 3)) : base.clone().add(new THREE.Vector3(3, 0, 0));
+  const rotation = new THREE.Quaternion(...drawn.base.slice(3));
   const eye = base.clone().add(new THREE.Vector3(-0.2, -0.9, 1.1).applyQuaternion(rotation));
   camera.position.copy(eye);
   camera.lookAt(look);
@@ -358,6 +438,10 @@ function frame(now) {
   const message = pendingScene;
   pendingScene = null;
   if (message) applyScene(message);
+  const predicted = pendingPrediction;
+  pendingPrediction = null;
+  if (predicted) applyPrediction(predicted);
+  checkPrediction();
   if (view === 'chaser') chaserView(); else orbit.update();
   renderer.render(scene, camera);
   stats.frames += 1;
@@ -375,12 +459,12 @@ function frame(now) {
 
 function placeRegionLabel() {
   const label = $('region-label');
-  if (!lastScene || lastScene.nearest_region_point === null || !nearestPoint.visible) { label.classList.add('hidden'); return; }
+  if (!drawn || drawn.nearest_region_point === null || !nearestPoint.visible) { label.classList.add('hidden'); return; }
   const p = nearestPoint.getWorldPosition(new THREE.Vector3()).project(camera);
   label.classList.remove('hidden');
   label.style.left = `${((p.x + 1) / 2) * canvas.clientWidth}px`;
   label.style.top = `${((1 - p.y) / 2) * canvas.clientHeight}px`;
-  label.textContent = `singular region ${(lastScene.region_distance * 100).toFixed(1)} cm`;
+  label.textContent = `singular region ${(drawn.region_distance * 100).toFixed(1)} cm`;
 }
 
 // ------------------------------------------------------------------------------------------- panels
@@ -562,13 +646,17 @@ function checkStale() {
 }
 
 // Plots of the last 30 s: one strip per quantity, its floor drawn where it has one.
-const series = { manipulability: [], distance: [], region: [], tracking: [], max_rate: [] };
+const series = { manipulability: [], distance: [], region: [], tracking: [], max_rate: [], prediction_error: [], downlink: [] };
 const PLOTS = [
   ['manipulability', 'manipulability (log)', (v) => Math.log10(Math.max(v, 1e-6)), -5, 0, Math.log10(MANIPULABILITY_FLOOR), '#3fb950'],
   ['distance', 'chaser–target (m)', (v) => v, 0, 3, DISTANCE_FLOOR, '#4aa3ff'],
   ['region', 'singular region (m)', (v) => v, 0, 0.5, null, '#ff4df0'],
   ['max_rate', 'largest joint rate / limit', (v) => v, 0, 1.1, 1.0, '#f0a020'],
   ['tracking', 'tracking error (m)', (v) => v, 0, 0.1, null, '#40e0ff'],
+];
+const PREDICTION_PLOTS = [   // in the prediction's panel, while it is shown
+  ['prediction_error', 'prediction error (mm)', (v) => 1000 * v, 0, 50, null, '#ff9f1a'],
+  ['downlink', 'downlink delay (s)', (v) => v, 0, 5, null, '#a0b8ff'],
 ];
 function record(name, value) {
   const now = performance.now() / 1000;
@@ -581,11 +669,15 @@ function drawPlots() {
   const now = performance.now();
   if (now - lastPlot < 250) return;
   lastPlot = now;
-  const plot = $('plots'), g = plot.getContext('2d');
-  const height = plot.height / PLOTS.length, width = plot.width, t1 = now / 1000, t0 = t1 - PLOT_WINDOW_S;
+  drawStrips($('plots'), PLOTS, now);
+  if (prediction.shown) drawStrips($('prediction-plots'), PREDICTION_PLOTS, now);
+}
+function drawStrips(plot, strips, now) {
+  const g = plot.getContext('2d');
+  const height = plot.height / strips.length, width = plot.width, t1 = now / 1000, t0 = t1 - PLOT_WINDOW_S;
   g.clearRect(0, 0, width, plot.height);
   g.font = '11px system-ui, sans-serif';
-  PLOTS.forEach(([name, title, transform, lo, hi, floor, colour], index) => {
+  strips.forEach(([name, title, transform, lo, hi, floor, colour], index) => {
     const top = index * height;
     const y = (v) => top + height - 4 - ((transform(v) - lo) / (hi - lo)) * (height - 16);
     g.fillStyle = '#0c1016'; g.fillRect(0, top + 12, width, height - 14);
@@ -786,6 +878,7 @@ function connect() {
         break;
       case 'regions': buildRegions(message); break;
       case 'scene': pendingScene = message; ui.lastSceneAt = performance.now(); break;
+      case 'prediction': pendingPrediction = message; break;
       case 'status': applyStatus(message); break;
       case 'capture': applyCapture(message); break;
       case 'plan_progress': showPlanProgress(message); break;

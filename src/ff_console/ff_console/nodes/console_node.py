@@ -3,7 +3,9 @@
 Subscribes ``/robot_description`` and ``/target_description`` (std_msgs/String, transient local: the page
 draws both URDFs), ``joint_states``, ``base_pose``, ``target_pose``, ``target_twist``, ``/ff_teleop/status``,
 ``/ff_teleop/joint_rate_limits`` (the rate limits ff_teleop enforces: the page's rate bars are against
-them), ``/ff_kinematics/singular_regions``, and ff_sim's ``~/capture_status`` (ff_msgs/CaptureStatus: the
+them), ``/ff_kinematics/singular_regions``, ``/ff_predictor/predicted_state`` (ff_msgs/PredictedState:
+over a delayed link the page draws the predicted present, the telemetry as a ghost, the tool on the
+arrival of a command sent now, the delays and the prediction's error), and ff_sim's ``~/capture_status`` (ff_msgs/CaptureStatus: the
 page's capture-tolerance indicator and its captured / missed band) and ``~/contact_wrench``
 (geometry_msgs/WrenchStamped: the contact force shown while in contact); publishes ``/ff_teleop/twist_cmds`` (geometry_msgs/TwistStamped,
 frame ``world`` or ``ee``) for the page's held keys, gamepad and sliders; calls ``/ff_teleop/set_mode``,
@@ -50,9 +52,10 @@ from ff_console.protocol import (
     SetMode,
     Twist,
 )
-from ff_console.scene import SceneModel
+from ff_console.scene import SceneModel, carried
 from ff_console.server import CONTROL_HOLD, LOOPBACK_HOSTS, TWIST_BURST, TWIST_RATE, ConsoleServer
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
+from ff_kinematics.conventions import as_pose
 from ff_kinematics.frames import LinkTree
 from ff_kinematics.nodes.common import REGIONS_QOS, REGIONS_TOPIC
 from ff_kinematics.nodes.node_tools import NodeSettings, ReasonLog, declare_configs, run_node
@@ -61,16 +64,18 @@ from ff_kinematics.nodes.tf_publisher import LATCHED_QOS, ROBOT_DESCRIPTION_TOPI
 from ff_kinematics.parameters import check_fields, default_of, parameter
 from ff_kinematics.sources import RobotSource, TargetSource
 from ff_msgs.action import Optimize
-from ff_msgs.msg import CaptureStatus, TeleopStatus
+from ff_msgs.msg import CaptureStatus, PredictedState, TeleopStatus
 from ff_msgs.srv import ResetSimulation, SetTeleopMode
 from ff_msgs_py.convert import (
     array_to_twist,
+    joint_positions_to_array,
     joint_state_to_arrays,
     pose_to_array,
     stamp_seconds,
     twist_to_array,
     wrench_to_array,
 )
+from ff_teleop.prediction import MAX_HORIZON
 
 STATUS_NAMES = {
     value: name
@@ -124,6 +129,7 @@ class ConsoleSettings(NodeSettings):
     teleop_node: str = parameter("/ff_teleop", "ff_teleop node: twist_cmds, status, set_mode, pause, grasp")
     planner_node: str = parameter("/ff_planner", "ff_planner node: the optimize action")
     sim_node: str = parameter("/ff_sim", "ff_sim node: reset, capture_status, contact_wrench")
+    predictor_node: str = parameter("/ff_predictor", "ff_predictor node: predicted_state")
 
     def __post_init__(self):
         check_fields(self)
@@ -132,6 +138,8 @@ class ConsoleSettings(NodeSettings):
 CONFIGS = (ConsoleSettings,)
 MANIPULABILITY_TOPIC = "/ff_kinematics/manipulability"
 MODES = {"jog": SetTeleopMode.Request.MODE_JOG, "track": SetTeleopMode.Request.MODE_TRACK}
+DESIRED_FRESH = 0.5
+"""s: ff_teleop's desired pose is drawn while its last one arrived at most this long ago."""
 
 
 def web_root() -> Path:
@@ -146,7 +154,9 @@ class ConsoleNode(Node):
         self.params = params = vars(declare_configs(self, *CONFIGS))
         self.reject = ReasonLog(self.get_logger().warning, params["log_throttle_period"])
         token = self.check_exposure(params)
-        teleop, planner, sim = (params[f"{n}_node"].rstrip("/") for n in ("teleop", "planner", "sim"))
+        teleop, planner, sim, predictor = (
+            params[f"{n}_node"].rstrip("/") for n in ("teleop", "planner", "sim", "predictor")
+        )
         self.robot: FreeFloatingRobot | None = None
         self.robot_xml = self.target_xml = ""
         self.satellite: TargetSatellite | None = None
@@ -189,6 +199,7 @@ class ConsoleNode(Node):
         self.manipulability = None
         self.create_subscription(Float64, MANIPULABILITY_TOPIC, self.on_manipulability, 10)
         self.create_timer(0.1, self.flush_scene)
+        self.create_subscription(PredictedState, f"{predictor}/predicted_state", self.on_predicted_state, 10)
 
         self.limits = Limits(params["max_linear_speed"], params["max_angular_speed"])
         # One commanding client at a time, and one twist rate, across the page and Foxglove
@@ -200,7 +211,11 @@ class ConsoleNode(Node):
             self.limits,
             self.on_command,
             token,
-            {"scene": params["scene_rate"], "status": params["status_rate"]},
+            {
+                "scene": params["scene_rate"],
+                "status": params["status_rate"],
+                "prediction": params["status_rate"],
+            },
             host_names=[name for name in params["host_names"].split(",") if name.strip()],
             motion=self.motion,
         )
@@ -431,7 +446,7 @@ class ConsoleNode(Node):
             self.reject(f"scene not computed: {error}")
             return
         # The tracking reference ff_teleop drives the tool to (the grasp pose until it tracks).
-        if self.desired is not None and self.get_clock().now().nanoseconds * 1e-9 - self.desired[0] < 0.5:
+        if self.fresh_desired() is not None:
             computed["desired_ee"] = self.desired[1].tolist()
         self.sent_stamp = stamp
         self.server.update(
@@ -446,6 +461,81 @@ class ConsoleNode(Node):
                 **computed,
             },
         )
+
+    def fresh_desired(self) -> np.ndarray | None:
+        """ff_teleop's tracking reference (world), if its last one is at most DESIRED_FRESH s old."""
+        if (
+            self.desired is None
+            or self.get_clock().now().nanoseconds * 1e-9 - self.desired[0] >= DESIRED_FRESH
+        ):
+            return None
+        return self.desired[1]
+
+    def on_predicted_state(self, message: PredictedState) -> None:
+        """ff_predictor's predicted present, checked and handed to the page with its scene (the docking
+        point, the circle, the regions at the predicted state), at most status_rate times a second."""
+        if self.scene is None or self.server.client_count == 0:
+            return
+        try:
+            payload = self.prediction(message)
+        except ValueError as error:
+            self.reject(f"predicted_state rejected: {error}")
+            return
+        self.server.update("prediction", payload)
+
+    def prediction(self, message: PredictedState) -> dict:
+        """The page's "prediction" from a PredictedState; ValueError with the reason for one out of bounds."""
+        if message.header.frame_id != self.params["world_frame"]:
+            raise ValueError(f"frame {message.header.frame_id!r}, expected {self.params['world_frame']!r}")
+        named = JointState(name=list(message.joint_names), position=list(message.joint_positions))
+        q = joint_positions_to_array(named, self.robot.joint_names)
+        base, target, ee_arrival = (
+            as_pose(name, pose_to_array(pose))
+            for name, pose in (
+                ("base_pose", message.base_pose),
+                ("target_pose", message.target_pose),
+                ("ee_pose_at_arrival", message.ee_pose_at_arrival),
+            )
+        )
+        spin = twist_to_array(message.target_twist)[3:]
+        for name, delay, low in (
+            ("downlink_delay", message.downlink_delay, -MAX_HORIZON),
+            ("uplink_delay", message.uplink_delay, 0.0),
+        ):
+            if not low <= delay <= MAX_HORIZON:  # NaN too
+                raise ValueError(f"{name} {delay!r} s is outside [{low:g}, {MAX_HORIZON:g}] s")
+        errors = []
+        for name, error, bound in (
+            ("position_error", message.position_error, float("inf")),
+            ("orientation_error", message.orientation_error, math.pi + 1e-9),
+        ):
+            if not (math.isnan(error) or 0.0 <= error < bound):  # NaN: no prediction checked yet
+                raise ValueError(f"{name} {error!r} is not NaN nor in [0, {bound:g})")
+            errors.append(None if math.isnan(error) else error)
+        if message.mode not in MODES:
+            raise ValueError(f"mode {message.mode[:40]!r} is not one of {', '.join(MODES)}")
+        if message.status not in STATUS_NAMES.values():
+            raise ValueError(f"status {message.status[:40]!r} is not one of ff_teleop's status names")
+        computed = self.scene.compute(q, base, target, spin)
+        desired = self.fresh_desired()
+        if desired is not None and self.target_pose is not None:
+            # the tracking reference is fixed to the target: carried with it to the predicted present
+            computed["desired_ee"] = carried(desired, self.target_pose, target).tolist()
+        return {
+            "stamp": stamp_seconds(message.header.stamp),
+            "telemetry_stamp": stamp_seconds(message.telemetry_stamp),
+            "downlink_delay": message.downlink_delay,
+            "uplink_delay": message.uplink_delay,
+            "mode": message.mode,
+            "status": message.status,
+            "q": q.tolist(),
+            "base": base.tolist(),
+            "target": target.tolist(),
+            "ee_at_arrival": ee_arrival.tolist(),
+            "position_error": errors[0],
+            "orientation_error": errors[1],
+            **computed,
+        }
 
     def on_status(self, message: TeleopStatus) -> None:
         self.status = message

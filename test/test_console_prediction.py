@@ -34,7 +34,6 @@ TARGET_PREDICTED = np.array([3.4, 0.9, 0.1, *Rotation.from_rotvec([0.1, 0, 0.5])
 ARRIVAL = np.array([1.9, 0.4, 0.5, *Rotation.from_rotvec([0, 0.3, 0]).as_quat()])
 DOWNLINK, UPLINK = 1.25, 0.6  # s
 POSITION_ERROR, ORIENTATION_ERROR = 0.0123, math.radians(1.5)
-ORANGE = (255, 159, 26)  # the page's prediction-error plot, #ff9f1a
 SHOWN = """() => ({
     prediction: ffConsole.prediction(),
     ghost: ffConsole.delayedGhostVisible(),
@@ -46,6 +45,7 @@ SHOWN = """() => ({
     target: ffConsole.linkPose('target'),
     ghost_ee: ffConsole.linkPose('delayedChaser', 'ee'),
     scene: ffConsole.lastScene(),
+    recorded: ffConsole.series().prediction_error.map(([, v]) => v).filter((v) => v !== null),
 })"""
 
 
@@ -116,6 +116,12 @@ def predicted(position_error: float) -> PredictedState:
     return message
 
 
+def when(condition: str) -> str:
+    """A page function: what the page shows (SHOWN) once ``condition`` holds, read in the same turn of
+    the page's event loop (no frame drawn between the two), else null."""
+    return f"() => ({condition})() ? ({SHOWN})() : null"
+
+
 def show(suite, page, message, condition: str, what: str, timeout=30.0) -> dict:
     """Publish ``message`` at about 5 Hz (ff_predictor's rate) until the page's ``condition`` holds; then
     what the page shows."""
@@ -126,8 +132,8 @@ def show(suite, page, message, condition: str, what: str, timeout=30.0) -> dict:
         end = time.monotonic() + 0.2
         while time.monotonic() < end:
             rclpy.spin_once(suite.node, timeout_sec=0.05)
-            if page.evaluate(condition):
-                return page.evaluate(SHOWN)
+            if shown := page.evaluate(when(condition)):
+                return shown
         assert time.monotonic() < deadline, f"{what}: not shown within {timeout} s"
 
 
@@ -158,8 +164,9 @@ def test_the_predicted_present_the_delayed_ghost_and_the_delays(suite, page):
 
     # A prediction not checked yet (NaN error), then with an error.
     shown = show(suite, page, predicted(math.nan), "() => !!ffConsole.prediction()", "the prediction")
+    assert shown["panel"] and shown["ghost"]
     assert shown["error"] == "not checked yet"
-    condition = "() => /mm/.test(document.getElementById('prediction-error').textContent)"
+    condition = "() => ffConsole.prediction()?.position_error !== null"
     shown = show(suite, page, predicted(POSITION_ERROR), condition, "the prediction's error")
     assert shown["panel"] and shown["ghost"]
     assert shown["delays"] == (
@@ -172,25 +179,19 @@ def test_the_predicted_present_the_delayed_ghost_and_the_delays(suite, page):
     assert close(shown["ee"], present) and close(shown["target"], TARGET_PREDICTED)
     assert close(shown["ghost_ee"], truth)
     assert close(shown["arrival"], ARRIVAL)
-    # the 30 s plot: the error recorded and drawn in its colour
-    page.wait_for_function(
-        """([r, g, b]) => {
-            const plot = document.getElementById('prediction-plots');
-            const pixels = plot.getContext('2d').getImageData(0, 0, plot.width, plot.height / 2).data;
-            for (let i = 0; i < pixels.length; i += 4)
-                if (pixels[i] === r && pixels[i + 1] === g && pixels[i + 2] === b) return true;
-            return false;
-        }""",
-        arg=list(ORANGE),
-        timeout=10000,
-    )
-    recorded = [v for _, v in page.evaluate("() => ffConsole.series().prediction_error") if v is not None]
-    assert recorded and recorded[-1] == pytest.approx(POSITION_ERROR, abs=1e-12)
+    # the 30 s plot: the error recorded, and drawn in its colour (orange: red well above blue; nothing
+    # else in the error's strip is) while the predictions keep coming
+    orange = """() => !!ffConsole.prediction() && (() => {
+        const plot = document.getElementById('prediction-plots');
+        const pixels = plot.getContext('2d').getImageData(0, 0, plot.width, plot.height / 2).data;
+        for (let i = 0; i < pixels.length; i += 4) if (pixels[i] - pixels[i + 2] > 60) return true;
+        return false;
+    })()"""
+    shown = show(suite, page, predicted(POSITION_ERROR), orange, "the error's plot")
+    assert shown["recorded"] and shown["recorded"][-1] == pytest.approx(POSITION_ERROR, abs=1e-12)
 
     # The topic stops: the ghost, the arrival frame and the read-out go; the chaser is drawn at the telemetry.
-    page.wait_for_function("() => ffConsole.prediction() === null", timeout=20000)
-    page.wait_for_function("() => ffConsole.stats.sceneUpdates > 0 && !!ffConsole.lastScene()")
-    shown = page.evaluate(SHOWN)
+    shown = page.wait_for_function(when("() => ffConsole.prediction() === null"), timeout=20000).json_value()
     assert not shown["ghost"] and shown["arrival"] is None and not shown["panel"]
     assert close(shown["ee"], telemetry_pose(suite, shown["scene"]))
     assert page.errors == []

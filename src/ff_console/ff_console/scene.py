@@ -52,7 +52,7 @@ def carried(pose, frame_before, frame_after) -> np.ndarray:
     """``pose`` (world) fixed to a frame that moved from ``frame_before`` to ``frame_after`` (world): where
     it is now, e.g. ff_teleop's tracking reference (fixed to the target) at the target's predicted pose.
 
-    >>> carried([1, 0, 0, 0, 0, 0, 1], [0, 0, 0, 0, 0, 0, 1], [0, 2, 0, 0, 0, 0.7071068, 0.7071068]).round(6).tolist()
+    >>> (carried([1, 0, 0, 0, 0, 0, 1], [0, 0, 0, 0, 0, 0, 1], [0, 2, 0, 0, 0, 0.7071068, 0.7071068]).round(6) + 0.0).tolist()
     [0.0, 3.0, 0.0, 0.0, 0.0, 0.707107, 0.707107]
     """
     before, after = pose_to_se3(frame_before, "frame before"), pose_to_se3(frame_after, "frame after")

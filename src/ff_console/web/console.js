@@ -48,7 +48,10 @@ window.ffConsole = {
   // for tests: the prediction shown (null: none), and where a body of the scene draws a link (world pose)
   prediction: () => (prediction.shown ? prediction.last : null),
   delayedGhostVisible: () => !!(delayedChaser?.visible || delayedTarget?.visible),
-  linkPose: (body, link) => worldPose({ chaser, target, delayedChaser, delayedTarget }[body]?.links[link]),
+  linkPose: (body, link) => {   // a link of a body, or (no link) the body's root
+    const object = { chaser, target, delayedChaser, delayedTarget }[body];
+    return worldPose(link ? object?.links[link] : object);
+  },
   arrivalPose: () => (arrivalAxes.visible ? worldPose(arrivalAxes) : null),
   series: () => series,
 };

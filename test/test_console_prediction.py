@@ -78,7 +78,11 @@ def suite():
         publisher = node.create_publisher(PredictedState, "/ff_predictor/predicted_state", 10)
         wait_for_subscribers(node, publisher)
         url = re.search(r"(http://\S+)", line).group(1)
-        yield type("Suite", (), {"url": url, "node": node, "publisher": publisher, "states": states})
+        yield type(
+            "Suite",
+            (),
+            {"url": url, "node": node, "publisher": publisher, "states": states, "console": console},
+        )
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -161,6 +165,13 @@ def test_the_predicted_present_the_delayed_ghost_and_the_delays(suite, page):
     assert shown["prediction"] is None and not shown["ghost"] and shown["arrival"] is None
     assert not shown["panel"]
     assert close(shown["ee"], telemetry_pose(suite, shown["scene"]))
+    # One out of bounds is refused with its reason (and nothing of it drawn): an uplink delay past 30 s.
+    bad = predicted(math.nan)
+    bad.uplink_delay = 31.0
+    bad.header.stamp = suite.node.get_clock().now().to_msg()
+    suite.publisher.publish(bad)
+    suite.console.wait_for_line(r"predicted_state rejected: uplink_delay 31\.0 s is outside \[0, 30\] s", 20)
+    assert page.evaluate("() => ffConsole.prediction() === null && !ffConsole.delayedGhostVisible()")
 
     # A prediction not checked yet (NaN error), then with an error.
     shown = show(suite, page, predicted(math.nan), "() => !!ffConsole.prediction()", "the prediction")

@@ -446,8 +446,8 @@ class ConsoleNode(Node):
             self.reject(f"scene not computed: {error}")
             return
         # The tracking reference ff_teleop drives the tool to (the grasp pose until it tracks).
-        if self.fresh_desired() is not None:
-            computed["desired_ee"] = self.desired[1].tolist()
+        if (desired := self.fresh_desired()) is not None:
+            computed["desired_ee"] = desired.tolist()
         self.sent_stamp = stamp
         self.server.update(
             "scene",

@@ -43,7 +43,7 @@ browser:
 	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
 	  echo "chromium is missing and cannot be installed here: the console's browser tests will fail"
 
-# Both phases at once, the CPU-bound one at nice 19 beside the latency-bounding files (tools/run_tests.sh).
+# The suite on two workers, then the latency-bounding files alone (tools/run_tests.sh).
 test: build browser
 	$(ROS_ENV) && export ROS_DOMAIN_ID=$(RUN_DOMAIN_ID) && tools/run_tests.sh
 

@@ -181,6 +181,10 @@ def test_topic_filter_remap_start_offset_and_duration(tmp_path):
             duration,
         ) as player:
             player.wait_for_line("playing")
+            # The player saw the listener; the listener's graph may hear of the player a moment later.
+            spin_until(
+                node, lambda: node.count_publishers("/q/a") >= 1, RECEIVE_TIMEOUT, "the player in the graph"
+            )
             assert node.count_publishers("/q/a") == 1
             listener.wait_for("/q/a", len(expected))
             # Only /p/a, renamed: the player never advertised the recorded names.

@@ -43,6 +43,20 @@ def chromium():
             browser.close()
 
 
+VIEWPORT = {"width": 1280, "height": 720}
+
+
+@contextlib.contextmanager
+def live_console(browser, suite):
+    """A console page (:func:`console_page`) in a browser context of its own at the tests' viewport,
+    closed after."""
+    context = browser.new_context(viewport=VIEWPORT)
+    try:
+        yield console_page(context, suite)
+    finally:
+        context.close()
+
+
 def console_page(context, suite):
     """A new page of the console in a browser context, loaded and live (robot drawn, status shown)."""
     page = context.new_page()

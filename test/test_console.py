@@ -23,7 +23,7 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from browser_helpers import chromium, console_page
+from browser_helpers import chromium, live_console
 from ff_kinematics import FreeFloatingRobot
 from ff_msgs.msg import TeleopStatus
 from ff_msgs_py.convert import joint_state_to_arrays, pose_to_array
@@ -151,10 +151,8 @@ def browser():
 @pytest.fixture(scope="module")
 def page(browser, suite):
     """One console page for the module's tests (each leaves it as it found it)."""
-    context = browser.new_context(viewport={"width": 1280, "height": 720})
-    page = console_page(context, suite)
-    yield page
-    context.close()
+    with live_console(browser, suite) as page:
+        yield page
 
 
 def banners_while(page, pattern: str, count: int = 10) -> list[dict]:
@@ -270,42 +268,41 @@ def test_holding_w_publishes_plus_x_and_release_stops(page, suite, frame):
 def test_hidden_or_closed_page_stops_twists_and_teleop_halts(browser, suite, how):
     """Hidden: another tab comes to the front. (Headless Chromium then takes the focus away but keeps
     visibilityState 'visible'; Playwright's focus emulation, which makes every page look focused, is off.)"""
-    context = browser.new_context(viewport={"width": 1280, "height": 720})
-    page = console_page(context, suite)
-    context.new_cdp_session(page).send("Emulation.setFocusEmulationEnabled", {"enabled": False})
-    page.bring_to_front()
-    start = time.time()
-    page.keyboard.down("w")
-    wait_until(
-        lambda: any(t > start and np.abs(c).max() > 0 for t, c in suite.copy(suite.commands)),
-        10,
-        "arm moving",
-    )
-    if how == "hidden":
-        context.new_page().bring_to_front()  # the console's tab goes to the background
-        page.wait_for_function("() => document.visibilityState === 'hidden' || !document.hasFocus()")
-    else:
-        page.close()
-    gone = time.time()
-    wait_until(lambda: time.time() > gone + 1.0, 2, "1 s after the page went")
-    twists = [m for t, m in suite.copy(suite.twists) if t > start]
-    last_moving = max(stamp(m) for m in twists if m.twist.linear.x != 0.0)
-    assert last_moving < gone + 0.1
-    assert all(m.twist.linear.x == 0.0 for m in twists if stamp(m) > last_moving)
-    # ff_teleop uses the last command for at most its 0.1 s timeout (measured on its status stamps from the
-    # first cycle that used it, which is at or after its arrival; one 100 Hz cycle of slack), then goes stale
-    last = max(stamp(m) for m in twists)
-    statuses = [m for _, m in suite.copy(suite.statuses) if stamp(m) > last - 1.0]
-    used = [
-        stamp(m)
-        for m in statuses
-        if stamp_of(m.command_stamp) == last and m.code != TeleopStatus.COMMAND_STALE
-    ]
-    assert used and used[-1] - used[0] <= 0.1 + 0.011, (used[0], used[-1])
-    assert any(m.code == TeleopStatus.COMMAND_STALE and stamp(m) > used[-1] for m in statuses)
-    commands = [c for t, c in suite.copy(suite.commands) if t > gone + 0.5]
-    assert commands and all(np.abs(c).max() == 0.0 for c in commands)
-    context.close()
+    with live_console(browser, suite) as page:
+        context = page.context
+        context.new_cdp_session(page).send("Emulation.setFocusEmulationEnabled", {"enabled": False})
+        page.bring_to_front()
+        start = time.time()
+        page.keyboard.down("w")
+        wait_until(
+            lambda: any(t > start and np.abs(c).max() > 0 for t, c in suite.copy(suite.commands)),
+            10,
+            "arm moving",
+        )
+        if how == "hidden":
+            context.new_page().bring_to_front()  # the console's tab goes to the background
+            page.wait_for_function("() => document.visibilityState === 'hidden' || !document.hasFocus()")
+        else:
+            page.close()
+        gone = time.time()
+        wait_until(lambda: time.time() > gone + 1.0, 2, "1 s after the page went")
+        twists = [m for t, m in suite.copy(suite.twists) if t > start]
+        last_moving = max(stamp(m) for m in twists if m.twist.linear.x != 0.0)
+        assert last_moving < gone + 0.1
+        assert all(m.twist.linear.x == 0.0 for m in twists if stamp(m) > last_moving)
+        # ff_teleop uses the last command for at most its 0.1 s timeout (measured on its status stamps from the
+        # first cycle that used it, which is at or after its arrival; one 100 Hz cycle of slack), then goes stale
+        last = max(stamp(m) for m in twists)
+        statuses = [m for _, m in suite.copy(suite.statuses) if stamp(m) > last - 1.0]
+        used = [
+            stamp(m)
+            for m in statuses
+            if stamp_of(m.command_stamp) == last and m.code != TeleopStatus.COMMAND_STALE
+        ]
+        assert used and used[-1] - used[0] <= 0.1 + 0.011, (used[0], used[-1])
+        assert any(m.code == TeleopStatus.COMMAND_STALE and stamp(m) > used[-1] for m in statuses)
+        commands = [c for t, c in suite.copy(suite.commands) if t > gone + 0.5]
+        assert commands and all(np.abs(c).max() == 0.0 for c in commands)
 
 
 def test_status_text_matches_teleop_status(page, suite):

@@ -15,7 +15,7 @@ import pytest
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 
-from browser_helpers import chromium, console_page
+from browser_helpers import chromium, live_console
 from ff_msgs.msg import CaptureStatus, ToolCommand
 from ros_helpers import NodeProcess, wait_for_subscribers
 
@@ -70,10 +70,8 @@ def suite():
 
 @pytest.fixture(scope="module")
 def page(suite):
-    with chromium() as browser:
-        context = browser.new_context(viewport={"width": 1280, "height": 720})
-        yield console_page(context, suite)
-        context.close()
+    with chromium() as browser, live_console(browser, suite) as page:
+        yield page
 
 
 def status(state, position, angle, speed, rate):

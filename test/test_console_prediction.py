@@ -20,7 +20,7 @@ from builtin_interfaces.msg import Time
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
-from browser_helpers import chromium, console_page
+from browser_helpers import chromium, live_console
 from ff_kinematics import FreeFloatingRobot
 from ff_msgs.msg import PredictedState
 from ff_msgs_py.convert import array_to_pose, array_to_twist, stamp_seconds
@@ -92,10 +92,8 @@ def suite():
 
 @pytest.fixture(scope="module")
 def page(suite):
-    with chromium() as browser:
-        context = browser.new_context(viewport={"width": 1280, "height": 720})
-        yield console_page(context, suite)
-        context.close()
+    with chromium() as browser, live_console(browser, suite) as page:
+        yield page
 
 
 def predicted(position_error: float) -> PredictedState:

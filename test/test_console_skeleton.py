@@ -13,7 +13,7 @@ import pytest
 from robot_variants import variant
 from scipy.spatial.transform import Rotation
 
-from browser_helpers import chromium, console_page
+from browser_helpers import chromium, live_console
 from ff_kinematics import FreeFloatingRobot
 from ros_helpers import NodeProcess
 
@@ -115,9 +115,7 @@ def test_a_robot_without_visuals_is_drawn_as_a_skeleton(browser, bare_suite):
     """A segment from each link without a <visual> to each of its child joints and the axis of each moving
     joint into such a link, where forward kinematics of the URDF (computed here, from the file) puts
     them at the state the page shows; the legend says what the skeleton is."""
-    context = browser.new_context(viewport={"width": 1280, "height": 720})
-    try:
-        page = console_page(context, bare_suite)
+    with live_console(browser, bare_suite) as page:
         drawn, q, base = page.evaluate(
             "() => [ffConsole.skeleton(), ffConsole.lastScene().q, ffConsole.lastScene().base]"
         )
@@ -145,5 +143,3 @@ def test_a_robot_without_visuals_is_drawn_as_a_skeleton(browser, bare_suite):
         assert page.locator("#legend-skeleton").is_visible()
         assert "skeleton" in page.locator("#legend-skeleton").text_content()
         assert page.errors == []
-    finally:
-        context.close()

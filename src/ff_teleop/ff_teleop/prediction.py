@@ -50,6 +50,11 @@ MAX_HORIZON = 30.0
 bounds of ``expected_link_delay`` and its timeout to spare); past it nothing known is left to propagate."""
 
 
+MAX_TARGET_SKEW = 1.0
+"""s: the largest gap between a target sample's stamp and the joint state's over which the target is moved
+to the joint state's stamp."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Telemetry:
     """The robot's state as measured at ``time`` (s, robot clock: its stamp)."""
@@ -129,6 +134,18 @@ class Predictor:
         pose, twist = telemetry.target_pose, telemetry.target_twist
         lever = pin.XYZQUATToSE3(pose).rotation @ self.satellite.com  # origin to CoM, world axes
         return TumblingTarget(self.satellite, pose, twist[3:], twist[:3] + np.cross(twist[3:], lever))
+
+    def telemetry_of(
+        self, time: float, q, base_pose, target_time: float, target_pose, target_twist
+    ) -> Telemetry:
+        """The telemetry of the joint state of ``time``: a target sample of another stamp (within
+        :data:`MAX_TARGET_SKEW`) moved to ``time`` by its own torque-free motion, so that chaser and target
+        start the propagation at one time; further apart, taken as it is."""
+        if target_time != time and abs(time - target_time) <= MAX_TARGET_SKEW:
+            tumbling = self.target_at(Telemetry(target_time, q, base_pose, target_pose, target_twist))
+            tumbling.step(time - target_time)
+            target_pose, target_twist = tumbling.pose(), tumbling.twist()
+        return Telemetry(time, q, base_pose, target_pose, target_twist)
 
     def predict(
         self,
@@ -220,6 +237,24 @@ class Predictor:
         truth = self.robot.ee_pose(telemetry.q, telemetry.base_pose)
         position = float(np.linalg.norm(prediction.ee_pose[:3] - truth[:3]))
         return position, orientation_error_angle(quaternion_error(truth[3:], prediction.ee_pose[3:]))
+
+
+def prediction_error(predicted_ee, time: float, before: tuple[float, pin.SE3], after: tuple[float, pin.SE3]):
+    """(m, rad): a predicted tool pose for ``time`` against the tool's telemetry of the two stamps around
+    it, ``before`` and ``after`` ((stamp, placement)), interpolated on SE(3)'s geodesic.
+
+    >>> truth = (0.0, pin.SE3.Identity()), (1.0, pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.0])))
+    >>> [round(e, 12) for e in prediction_error(np.array([0.05, 0, 0.01, 0, 0, 0, 1.0]), 0.5, *truth)]
+    [0.01, 0.0]
+    """
+    (start, first), (end, last) = before, after
+    fraction = (time - start) / (end - start)
+    between = pin.SE3ToXYZQUAT(first * pin.exp6(fraction * pin.log6(first.actInv(last))))
+    predicted_ee = np.asarray(predicted_ee, dtype=float)
+    return (
+        float(np.linalg.norm(predicted_ee[:3] - between[:3])),
+        orientation_error_angle(quaternion_error(between[3:], predicted_ee[3:])),
+    )
 
 
 def model_error_drift(

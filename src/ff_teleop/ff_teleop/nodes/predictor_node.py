@@ -19,7 +19,6 @@ import collections
 import dataclasses
 import math
 
-import numpy as np
 import pinocchio as pin
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
@@ -41,8 +40,7 @@ from ff_msgs_py.convert import (
 )
 from ff_teleop import MODES, ControllerConfig, Mode, Resolver, ResolverConfig
 from ff_teleop.nodes.qos import OPERATOR_LINK_QOS
-from ff_teleop.prediction import MAX_HORIZON, Predictor, SentCommand, Telemetry
-from ff_teleop.tracking import orientation_error_angle, quaternion_error
+from ff_teleop.prediction import MAX_HORIZON, Predictor, SentCommand, Telemetry, prediction_error
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,9 +73,6 @@ CONFIGS = (RobotSource, TargetSource, ResolverConfig, ControllerConfig, Predicto
 """The dataclasses predictor_node's parameters are derived from."""
 KEPT = 1000
 """Predictions kept for checking against later telemetry, and commands kept (10 s at 100 Hz)."""
-MAX_TARGET_SKEW = 1.0
-"""s: the largest gap between the target's stamp and the joint state's that is bridged by the target's
-motion (further apart, the samples are taken as they are)."""
 CHECK_GAP = 0.2
 """s: the longest gap between two telemetry samples a prediction between them is checked across (the
 tool interpolated between them: at 1 cm/s and 0.2 s a 2 mm chord on a curved path errs far less)."""
@@ -167,13 +162,7 @@ class PredictorNode(Node):
         if any(part is None for part in parts):
             return None
         (time, q), (_, base), (target_time, target), (_, twist) = parts
-        if target_time != time and abs(time - target_time) <= MAX_TARGET_SKEW:
-            # The target's sample of another stamp than the joint state's: moved to the joint state's by
-            # its own motion, so that both start the propagation at one time.
-            tumbling = self.predictor.target_at(Telemetry(target_time, q, base, target, twist))
-            tumbling.step(time - target_time)
-            target, twist = tumbling.pose(), tumbling.twist()
-        return Telemetry(time, q, base, target, twist)
+        return self.predictor.telemetry_of(time, q, base, target_time, target, twist)
 
     def reference(self, telemetry: Telemetry):
         """The tracking reference: ff_teleop's desired pose relative to the target pose."""
@@ -199,12 +188,7 @@ class PredictorNode(Node):
         if not checked:
             return
         time, ee_pose = checked[-1]
-        before, fraction = previous[1], (time - previous[0]) / (stamp - previous[0])
-        between = pin.SE3ToXYZQUAT(before * pin.exp6(fraction * pin.log6(before.actInv(truth))))
-        self.error = (
-            float(np.linalg.norm(ee_pose[:3] - between[:3])),
-            orientation_error_angle(quaternion_error(between[3:], ee_pose[3:])),
-        )
+        self.error = prediction_error(ee_pose, time, previous, (stamp, truth))
 
     def on_tick(self) -> None:
         telemetry = self.telemetry()

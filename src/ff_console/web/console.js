@@ -200,18 +200,18 @@ function buildRobots(hello) {
   addSkeleton(chaser, 0xe8eef6, 1.0);
   target = loader.parse(hello.target_urdf);
   paint(target, 0xd08a3c, 1.0);
-  ghostChaser = loader.parse(hello.robot_urdf);
-  paint(ghostChaser, 0x7fdc7f, 0.28);
-  addSkeleton(ghostChaser, 0x7fdc7f, 0.6);
-  ghostTarget = loader.parse(hello.target_urdf);
-  paint(ghostTarget, 0x7fdc7f, 0.2);
-  ghostChaser.visible = ghostTarget.visible = false;
-  delayedChaser = loader.parse(hello.robot_urdf);
-  paint(delayedChaser, 0xa0b8ff, 0.3);
-  addSkeleton(delayedChaser, 0xa0b8ff, 0.6);
-  delayedTarget = loader.parse(hello.target_urdf);
-  paint(delayedTarget, 0xa0b8ff, 0.22);
-  delayedChaser.visible = delayedTarget.visible = false;
+  // Translucent copies, hidden until used: chaser and target of the planned start (green) and of the
+  // last telemetry behind a predicted present (blue).
+  const translucentPair = (color, chaserOpacity, targetOpacity) => {
+    const pair = [loader.parse(hello.robot_urdf), loader.parse(hello.target_urdf)];
+    paint(pair[0], color, chaserOpacity);
+    addSkeleton(pair[0], color, 0.6);
+    paint(pair[1], color, targetOpacity);
+    pair[0].visible = pair[1].visible = false;
+    return pair;
+  };
+  [ghostChaser, ghostTarget] = translucentPair(0x7fdc7f, 0.28, 0.2);
+  [delayedChaser, delayedTarget] = translucentPair(0xa0b8ff, 0.3, 0.22);
   target.visible = false;
   scene.add(chaser, target, ghostChaser, ghostTarget, delayedChaser, delayedTarget);
   if (regions) chaser.add(regions);

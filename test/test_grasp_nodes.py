@@ -193,20 +193,27 @@ def test_after_the_capture_both_nodes_use_the_grasped_system(sim):
     grasped = attach_target(ROBOT, SATELLITE, se3_to_pose(target_in_ee)).generalized_jacobian(Q, BASE)
     assert np.abs(grasped - chaser).max() > 1e-3  # the target's inertia matters to J*
     fake.capture = (CaptureStatus.CAPTURED, False)
+    # Under load a cycle may halt on a late joint state (no manipulability computed: 0): the status that
+    # counts is the newest one computed from a state, i.e. with a manipulability.
     fake.settle(
-        "J* of the grasped system",
-        lambda: np.allclose(msg_to_jacobian(fake.jacobians[-1]), grasped, atol=1e-9),
+        "J* and ff_teleop's manipulability of the grasped system",
+        lambda: np.allclose(msg_to_jacobian(fake.jacobians[-1]), grasped, atol=1e-9)
+        and computed_manipulability(fake.statuses) == pytest.approx(ff_kinematics.manipulability(grasped), rel=1e-9),
     )
-    np.testing.assert_allclose(msg_to_jacobian(fake.jacobians[-1]), grasped, atol=1e-9)
-    status = fake.statuses[-1]
-    assert status.mode == TeleopStatus.MODE_JOG
-    assert status.manipulability == pytest.approx(ff_kinematics.manipulability(grasped), rel=1e-9)
-    assert status.manipulability != pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-3)
+    assert fake.statuses[-1].mode == TeleopStatus.MODE_JOG
+    assert computed_manipulability(fake.statuses) != pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-3)
     fake.capture = (CaptureStatus.RELEASED, False)  # the latch opened: the chaser alone again
     fake.settle(
-        "J* of the chaser", lambda: np.allclose(msg_to_jacobian(fake.jacobians[-1]), chaser, atol=1e-12)
+        "J* and ff_teleop's manipulability of the chaser",
+        lambda: np.allclose(msg_to_jacobian(fake.jacobians[-1]), chaser, atol=1e-12)
+        and computed_manipulability(fake.statuses) == pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-9),
     )
-    assert fake.statuses[-1].manipulability == pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-9)
+
+
+def computed_manipulability(statuses) -> float:
+    """The newest status's manipulability among those computed from a state (a halt on a stale or missing
+    state computes none and reports 0)."""
+    return next((status.manipulability for status in reversed(statuses) if status.manipulability > 0), 0.0)
 
 
 def point_gap(a, b) -> float:

@@ -321,7 +321,7 @@ def test_an_unknown_mode_is_refused_with_a_reason(teleop, mode):
 
 def test_a_burst_of_2000_pause_calls_is_answered_in_full(teleop):
     node, plant = teleop["node"], teleop["plant"]
-    result = burst(node, plant.pause, 2000, timeout=60.0)
+    result = burst(node, plant.pause, 2000, timeout=20.0)
     assert result["answered"] == result["calls"] == 2000, result
     assert result["wrong answers"] == 0, result
     # ended resumed: the node moves the arm again

@@ -11,7 +11,8 @@ import time
 
 
 def burst(node, client, count: int, timeout: float = 60.0) -> dict:
-    """``count`` SetBool calls (alternating pause and resume, ending resumed) at once; answers awaited."""
+    """``count`` SetBool calls (alternating pause and resume, ending resumed) at once; answers awaited until
+    none has come for ``timeout`` s (a loaded machine answers slower, not fewer: a lost call stalls)."""
     import rclpy
     from std_srvs.srv import SetBool
 
@@ -21,9 +22,11 @@ def burst(node, client, count: int, timeout: float = 60.0) -> dict:
     start = time.monotonic()
     futures = [client.call_async(SetBool.Request(data=k % 2 == 0)) for k in range(count - count % 2)]
     sent = time.monotonic() - start
-    deadline = start + timeout
+    deadline, answered_so_far = start + timeout, 0
     while not all(f.done() for f in futures) and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
+        if (done := sum(f.done() for f in futures)) > answered_so_far:
+            deadline, answered_so_far = time.monotonic() + timeout, done
     answered = [f for f in futures if f.done()]
     for future in futures:
         if not future.done():

@@ -30,7 +30,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ff_kinematics.robot import FreeFloatingRobot
 from ff_kinematics.singular_regions.columns import (
@@ -508,6 +507,8 @@ class _StratifiedChain:
             else:
                 vanishing = result.coefficients[0]
             return np.concatenate([equations, vanishing])
+
+        from scipy.optimize import least_squares  # here: ~0.13 s CPU that every node process would pay at start
 
         solution = least_squares(
             residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=60

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ff_kinematics.conventions import IDENTITY_POSE
 from ff_kinematics.robot import FreeFloatingRobot
@@ -214,6 +213,8 @@ def full_singularities(
     singular, on_regions, angular, distances = 0, 0, 0, []
     for q in random_configurations(robot, starts, rng):
         left = np.linalg.svd(jacobian(q[:n_arm]))[0][:, -1]
+        from scipy.optimize import least_squares  # here: ~0.13 s CPU that every node process would pay at start
+
         solution = least_squares(
             residual,
             np.concatenate([q[:n_arm], left]),

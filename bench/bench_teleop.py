@@ -1,7 +1,9 @@
 """Resolver cost per cycle: ff_teleop on the free-floating tecsas, next to a MoveIt-Servo-like peer.
 
 Rows (µs per cycle: for each of 60 random regular configurations the fastest of REPEATS batches of
-BATCH calls — the least disturbed by whatever else the machine runs — averaged over configurations):
+BATCH calls — the least disturbed by whatever else the machine runs — averaged over configurations).
+Every case and the peer are measured interleaved, batch by batch, in one pass over the configurations,
+so a change of the machine's load hits them alike; the 1-minute load average is printed with each row:
 
 - ff_teleop ``Resolver.resolve`` with all three objectives of section 2 (manipulability (5), joint
   limits (6), chaser-target distance) and a target pose; the same with objectives off; and
@@ -19,6 +21,7 @@ Run with the workspace sourced: ``python bench/bench_teleop.py``.
 """
 
 import math
+import os
 import time
 
 import numpy as np
@@ -101,19 +104,23 @@ def _configurations(robot, count):
     return found
 
 
-def _microseconds(call, configurations) -> float:
-    """Mean over configurations of the fastest batch's time per call."""
-    call(configurations[0])  # warm-up
-    per_configuration = []
+def _microseconds(calls: dict, configurations) -> dict[str, float]:
+    """Mean over configurations of the fastest batch's time per call, of every call in ``calls`` (name →
+    function of q), their batches interleaved: at each configuration and repeat, one batch of each."""
+    for call in calls.values():
+        call(configurations[0])  # warm-up
+    per_configuration = {name: [] for name in calls}
     for q in configurations:
-        fastest = math.inf
+        fastest = dict.fromkeys(calls, math.inf)
         for _ in range(REPEATS):
-            start = time.perf_counter()
-            for _ in range(BATCH):
-                call(q)
-            fastest = min(fastest, (time.perf_counter() - start) / BATCH)
-        per_configuration.append(fastest * 1e6)
-    return float(np.mean(per_configuration))
+            for name, call in calls.items():
+                start = time.perf_counter()
+                for _ in range(BATCH):
+                    call(q)
+                fastest[name] = min(fastest[name], (time.perf_counter() - start) / BATCH)
+        for name in calls:
+            per_configuration[name].append(fastest[name] * 1e6)
+    return {name: float(np.mean(values)) for name, values in per_configuration.items()}
 
 
 def run() -> list[dict]:
@@ -121,7 +128,6 @@ def run() -> list[dict]:
     target = TargetSatellite.reference()
     configurations = _configurations(robot, CONFIGURATIONS)
     peer = MoveItServoLikePeer(robot)
-    peer_us = _microseconds(lambda q: peer.step(q, TWIST), configurations)
 
     with_objectives = Resolver(robot, ResolverConfig(), target)
     without = Resolver(
@@ -158,20 +164,24 @@ def run() -> list[dict]:
             library_track,
         ),
     ]
-    rows = []
+    calls = {"peer": lambda q: peer.step(q, TWIST)}
     for name, call, library in cases:
-        total = _microseconds(call, configurations)
-        library_us = _microseconds(library, configurations)
-        rows.append(
-            {
-                "case (tecsas, free-floating)": name,
-                "µs/cycle": total,
-                "library µs": library_us,
-                "MoveIt-like fixed-base µs": peer_us,
-                "ratio to peer": total / peer_us,
-            }
-        )
-    return rows
+        calls[name], calls[f"{name}, library"] = call, library
+    load_before = os.getloadavg()[0]
+    measured = _microseconds(calls, configurations)
+    load = f"{load_before:.1f} → {os.getloadavg()[0]:.1f}"
+    peer_us = measured["peer"]
+    return [
+        {
+            "case (tecsas, free-floating)": name,
+            "µs/cycle": measured[name],
+            "library µs": measured[f"{name}, library"],
+            "MoveIt-like fixed-base µs": peer_us,
+            "ratio to peer": measured[name] / peer_us,
+            "load": load,
+        }
+        for name, _, _ in cases
+    ]
 
 
 def main() -> None:

@@ -137,6 +137,24 @@ def test_integrators_converge_at_their_order(method, order):
     assert errors[0] / errors[1] == pytest.approx(2**order, rel=0.15)
 
 
+@pytest.mark.parametrize("method", ["rk4", "midpoint", "euler"])
+def test_a_step_from_data_evaluated_at_its_start_is_the_step_from_fresh_data(robot, method):
+    """integrate's first stage reuses the centroidal map a resolver cycle left in the data at the start
+    (ff_planner's tracking step): the step is the one from fresh scratch data, to rounding; data last
+    evaluated at another state is not reused (its A_b and A_q would move the base otherwise)."""
+    rng = np.random.default_rng(31)
+    q, base_pose = random_state(robot, rng)
+    qdot = rng.uniform(-0.1, 0.1, robot.n)
+    fresh = integrate(robot, q, base_pose, qdot, 0.2, method=method, data=robot.create_data())
+    at_start, elsewhere = robot.create_data(), robot.create_data()
+    robot.generalized_jacobian(q, base_pose, data=at_start)  # J*: A_g and A_b's factor at the start
+    robot.generalized_jacobian(*random_state(robot, rng), data=elsewhere)
+    for data in (at_start, elsewhere):
+        q_next, pose_next = integrate(robot, q, base_pose, qdot, 0.2, method=method, data=data)
+        np.testing.assert_array_equal(q_next, fresh[0])
+        np.testing.assert_allclose(pose_next, fresh[1], rtol=0.0, atol=1e-14)
+
+
 # ------------------------------------------------------------------------------------------- target
 def general_target(rng):
     moments = np.array([60.0, 85.0, 110.0])

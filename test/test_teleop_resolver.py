@@ -343,6 +343,38 @@ def test_rates_are_eq_3_computed_from_scratch(target, case):
         np.testing.assert_allclose(result.joint_rates, expected, rtol=0.0, atol=1e-8 * np.abs(expected).max())
 
 
+def test_default_cycle_away_from_damping_and_barriers_is_eq_3_computed_from_scratch(target):
+    """ff_teleop's and the planner's default cycle (damped inverse, both barriers on, the distance objective
+    0.52 m from the target), where neither the damping nor a barrier acts: the rates of eq. (3) computed
+    from scratch, in jog and in tracking (13) with a position error (the desired attitude the tool's own,
+    so e is the position difference alone). Guards the cycle's shared computations (one Cholesky factor,
+    ∇m's null-space part, the distance from coal's reused solvers) against the whole ∇m and numpy's pinv."""
+    robot = FreeFloatingRobot.reference("tecsas")
+    config = ResolverConfig()
+    resolver = Resolver(robot, config, target)
+    rng = np.random.default_rng(40)
+    for _ in range(4):
+        q = SET1 + rng.normal(scale=0.05, size=7)
+        twist = rng.normal(scale=0.01, size=6)
+        offset = rng.normal(scale=0.005, size=3)
+        desired = robot.ee_pose(q, BASE) + np.concatenate((offset, np.zeros(4)))
+        for result, commanded in (
+            (resolver.resolve(q, BASE, twist, TARGET_NEAR_BASE), twist),
+            (
+                resolver.track(q, BASE, desired, twist, tracking_gain(2.0), TARGET_NEAR_BASE),
+                twist + 2.0 * np.concatenate((offset, np.zeros(3))),
+            ),
+        ):
+            assert result.damping == 0.0 and not result.locked_joints
+            assert not result.has(Status.TOO_CLOSE_TO_TARGET) and not result.has(
+                Status.DECELERATE_FOR_SINGULARITY
+            )
+            expected = _eq3_from_scratch(robot, target, config, q, BASE, commanded, TARGET_NEAR_BASE)
+            np.testing.assert_allclose(
+                result.joint_rates, expected, rtol=0.0, atol=1e-8 * np.abs(expected).max()
+            )
+
+
 def test_joints_never_go_further_into_their_margins_in_closed_loop(robot):
     """Drive the tool one way for 20 s: joints reach their margins, stop there and never pass."""
     dt = 0.1

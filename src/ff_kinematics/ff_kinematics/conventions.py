@@ -105,14 +105,15 @@ def brief(value, limit: int = 80) -> str:
 def normalized_pose(pose: np.ndarray) -> np.ndarray:
     """:func:`as_pose` without its checks, the same arithmetic: for a hot path whose poses are valid by
     construction (a simulation's own states)."""
-    array = np.array(pose, dtype=float)
-    array[3:] /= math.sqrt(float(array[3:] @ array[3:]))
-    return array
+    x, y, z, qx, qy, qz, qw = np.asarray(pose, dtype=float).tolist()  # on Python floats: fewer numpy calls
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)  # quaternion_norm's arithmetic
+    return np.array((x, y, z, qx / norm, qy / norm, qz / norm, qw / norm))
 
 
 def quaternion_norm(name: str, quaternion: np.ndarray) -> float:
     """Norm of a finite (x, y, z, w) quaternion; ValueError if it is not unit within QUATERNION_TOLERANCE."""
-    norm = math.sqrt(float(quaternion @ quaternion))
+    qx, qy, qz, qw = quaternion.tolist()  # summed in this order wherever a pose is normalised
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
     if abs(norm - 1.0) > QUATERNION_TOLERANCE:
         raise ValueError(
             f"{name} quaternion (x, y, z, w) = {quaternion.tolist()} has norm {norm:.9g}; "
@@ -133,7 +134,7 @@ def se3_to_pose(placement: pin.SE3) -> np.ndarray:
 
 def skew(vector: np.ndarray) -> np.ndarray:
     """The matrix S(x) with S(x) y = x × y (the paper's S)."""
-    x, y, z = vector
+    x, y, z = np.asarray(vector, dtype=float).tolist()  # Python floats: numpy scalars cost more
     return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
 
 

@@ -39,6 +39,9 @@ def integrate(
     1e-12 m over 60 s (see test_kinematics_motion.py). ``data``: the robot's scratch state to use
     (default the calling thread's). ``checked=False`` skips the input checks, for a simulation of its own
     states (float arrays of the right shapes, finite, a unit quaternion): same arithmetic, less overhead.
+    When ``data`` still holds the centroidal map at ``(q, base_pose)`` (a resolver cycle at this state just
+    computed J* in it, as ff_planner's tracking step does), the first stage's base velocity is solved from
+    it, with the LU factor of A_b that cycle made, instead of evaluating the state again.
 
     Returns ``(q_next, base_pose_next)``; joint angles advance exactly by ``qdot * dt``.
 
@@ -62,6 +65,8 @@ def integrate(
     data = robot.thread_data() if data is None else data
     model, columns, base_velocity_at = robot.model, robot.velocity_columns, robot.base_velocity_at
     tangent = np.zeros(model.nv)
+    # The first stage is the start itself (theta = 0): the data may hold it evaluated already.
+    evaluated = data.base_factor is not None and data.configuration.tolist() == start.tolist()
 
     def stage_configuration(theta: np.ndarray, node: float) -> np.ndarray:
         tangent[:6] = theta
@@ -69,6 +74,8 @@ def integrate(
         return pin.integrate(model, start, tangent)
 
     def base_velocity(theta: np.ndarray, _x: np.ndarray, node: float) -> tuple[np.ndarray, np.ndarray]:
+        if evaluated and node == 0.0:  # an explicit tableau's first stage: theta = 0, the start
+            return robot.base_velocity(data, qdot, momentum), _NO_VECTOR_STATE
         return base_velocity_at(stage_configuration(theta, node), qdot, momentum, data), _NO_VECTOR_STATE
 
     theta, _ = rkmk_step(base_velocity, se3_bracket, 6, _NO_VECTOR_STATE, dt, scheme)

@@ -58,10 +58,12 @@ def null_space_basis(jacobian: np.ndarray, gram_factor: np.ndarray | None = None
     rows, columns = jacobian.shape
     rank_deficit = columns - rows
     if rank_deficit == 1 and gram_factor is not None:
-        projector = -(jacobian.T @ cholesky_solve(gram_factor, jacobian))
-        projector.flat[:: columns + 1] += 1.0
-        largest = int(np.argmax(projector.diagonal()))
-        return (projector[:, largest] / math.sqrt(projector[largest, largest]))[:, None]
+        row_space = jacobian.T @ cholesky_solve(gram_factor, jacobian)  # J† J = E - projector
+        diagonal = [1.0 - value for value in row_space.diagonal().tolist()]  # the projector's
+        largest = diagonal.index(max(diagonal))
+        column = -row_space[:, largest]
+        column[largest] += 1.0
+        return (column / math.sqrt(diagonal[largest]))[:, None]
     if rank_deficit <= 0:
         return np.zeros((columns, 0))
     _, _, right = svd(np.vstack((jacobian, np.zeros((rank_deficit, columns)))))

@@ -25,6 +25,12 @@ class Tableau:
 
     def __post_init__(self):
         object.__setattr__(self, "_nodes", tuple(self.matrix.sum(axis=1).tolist()))
+        # Each stage's nonzero a_ij as (j, a_ij): the explicit schemes here have one per stage.
+        terms = tuple(
+            tuple((j, a) for j, a in enumerate(row[:i]) if a != 0.0)
+            for i, row in enumerate(self.matrix.tolist())
+        )
+        object.__setattr__(self, "_terms", terms)
 
     @property
     def nodes(self) -> np.ndarray:
@@ -66,15 +72,28 @@ def rkmk_step(
     velocities = np.empty((stages, algebra_size))  # dexp^-1-corrected body velocities
     slopes = np.empty((stages, x0.size))
     theta, x = np.zeros(algebra_size), x0
-    for stage, node in enumerate(scheme._nodes):  # (a frozen tuple: summing the matrix each step costs)
+    # (Frozen tuples of the nodes and of the nonzero a_ij: indexing the matrix each stage costs; summing
+    # only the nonzero products gives the same numbers as the whole row's, bit for bit.)
+    for stage, (node, terms) in enumerate(zip(scheme._nodes, scheme._terms, strict=True)):
         if stage:
-            row = dt * scheme.matrix[stage, :stage]
-            theta = row @ velocities[:stage]
-            x = x0 + row @ slopes[:stage]
+            theta = _combination(terms, dt, velocities)
+            if x0.size:
+                x = x0 + _combination(terms, dt, slopes)
         velocity, slopes[stage] = field(theta, x, node)
         velocities[stage] = _dexp_inverse(bracket, theta, velocity, scheme.brackets) if stage else velocity
     weights = dt * scheme.weights
-    return weights @ velocities, x0 + weights @ slopes
+    return weights @ velocities, (x0 + weights @ slopes) if x0.size else x0
+
+
+def _combination(terms: tuple[tuple[int, float], ...], dt: float, rows: np.ndarray) -> np.ndarray:
+    """sum_j (dt a_j) rows[j] over a stage's nonzero ``terms`` (zero when it has none)."""
+    if not terms:
+        return np.zeros(rows.shape[1])
+    (j, a), *rest = terms
+    total = (dt * a) * rows[j]
+    for j, a in rest:
+        total = total + (dt * a) * rows[j]
+    return total
 
 
 def _dexp_inverse(bracket: Bracket, theta: np.ndarray, velocity: np.ndarray, terms: int) -> np.ndarray:

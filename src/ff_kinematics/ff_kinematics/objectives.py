@@ -177,12 +177,13 @@ _REFINEMENT_AGREEMENT = 1e-7  # m
 
 
 def _pair_distance(
-    shape_a, transform_a, shape_b, transform_b, result: coal.DistanceResult
+    solve: coal.ComputeDistance, shape_a, transform_a, shape_b, transform_b, result: coal.DistanceResult
 ) -> tuple[float, coal.DistanceResult]:
-    """Signed distance between two coal shapes (the 1e-10 solve, coal's default if that fails) and its
-    result, carrying witness points and normal, in ``result`` (cleared first: coal keeps a smaller one)."""
+    """Signed distance between two coal shapes (the 1e-10 solve by the pair's ``solve``, coal's default if
+    that fails) and its result, carrying witness points and normal, in ``result`` (cleared first: coal
+    keeps a smaller one)."""
     result.clear()
-    distance = coal.distance(shape_a, transform_a, shape_b, transform_b, _DISTANCE_REQUEST, result)
+    distance = solve(transform_a, transform_b, _DISTANCE_REQUEST, result)
     if not (math.isfinite(distance) and _finite_point(result.getNearestPoint1())):
         result = coal.DistanceResult()
         distance = coal.distance(
@@ -192,12 +193,12 @@ def _pair_distance(
 
 
 def _refined_witnesses(
-    shape_a, transform_a, shape_b, transform_b, distance: float, refined: coal.DistanceResult
+    solve: coal.ComputeDistance, transform_a, transform_b, distance: float, refined: coal.DistanceResult
 ) -> coal.DistanceResult | None:
     """The 1e-14 refinement of a pair's witness points and normal (into ``refined``), None unless it
     agrees with ``distance``."""
     refined.clear()
-    refined_distance = coal.distance(shape_a, transform_a, shape_b, transform_b, _WITNESS_REQUEST, refined)
+    refined_distance = solve(transform_a, transform_b, _WITNESS_REQUEST, refined)
     if (
         _finite_point(refined.getNearestPoint1())
         and abs(refined_distance - distance) <= _REFINEMENT_AGREEMENT
@@ -246,6 +247,27 @@ def closest_points_at(
     """:func:`satellite_closest_points` at the state ``data`` was last evaluated at (by any of the robot's
     algorithms at ``(q, base_pose)``), the target at ``target_placement``: for a caller that evaluated
     the robot already this cycle (the resolver)."""
+    distance, result, joint = _closest_pair(robot, data, target, target_placement, include_arm, witnesses)
+    return ClosestPoints(
+        distance=distance,
+        chaser_point=result.getNearestPoint1().copy(),
+        target_point=result.getNearestPoint2().copy(),
+        normal=result.normal.copy(),
+        chaser_body=robot.model.names[joint],
+        chaser_joint_id=joint,
+    )
+
+
+def _closest_pair(
+    robot: FreeFloatingRobot,
+    data: RobotData,
+    target: TargetSatellite,
+    target_placement: pin.SE3,
+    include_arm: bool,
+    witnesses: bool,
+) -> tuple[float, coal.DistanceResult, int]:
+    """:func:`closest_points_at`'s solve: (distance, coal's result, the chaser body's joint id), the
+    result one of ``data``'s reusable ones (valid until the next distance on ``data``)."""
     if not target.collision_geometries:
         raise ValueError(f"target {target.name!r} has no collision geometry")
     bodies = robot.chaser_geometry(data, include_arm)
@@ -259,24 +281,31 @@ def closest_points_at(
     for chaser_transform, (shape, placement, joint) in zip(transforms, bodies, strict=False):
         chaser_transform.setTransform(placement.rotation, placement.translation)
         for target_transform, (target_shape, _) in zip(target_transforms, shapes, strict=False):
+            solve = _distance_solver(data, shape, target_shape)
             distance, result = _pair_distance(
-                shape, chaser_transform, target_shape, target_transform, results[pair_index]
+                solve, shape, chaser_transform, target_shape, target_transform, results[pair_index]
             )
             pair_index += 1
             if closest is None or distance < closest[0]:
-                closest = (distance, result, joint, (shape, chaser_transform, target_shape, target_transform))
+                closest = (distance, result, joint, (solve, chaser_transform, target_transform))
     distance, result, joint, pair = closest
     if witnesses:
         # The distance stays the robust solve's, whatever the refinement returns.
         result = _refined_witnesses(*pair, distance, results[-1]) or result
-    return ClosestPoints(
-        distance=float(distance),
-        chaser_point=result.getNearestPoint1().copy(),
-        target_point=result.getNearestPoint2().copy(),
-        normal=result.normal.copy(),
-        chaser_body=robot.model.names[joint],
-        chaser_joint_id=joint,
-    )
+    return float(distance), result, joint
+
+
+def _distance_solver(data: RobotData, shape_a, shape_b) -> coal.ComputeDistance:
+    """coal's distance functor of a pair of shapes, made once per pair and kept in ``data``
+    (:attr:`RobotData.distance_solvers`): ``coal.distance`` makes one at each call, and a call of the kept
+    one costs about 40 % of that on the reference box-cylinder pairs. The same numbers (GJK starts from
+    its default guess either way; bit for bit on 16,000 random poses of those pairs)."""
+    key = (id(shape_a), id(shape_b))
+    entry = data.distance_solvers.get(key)
+    if entry is None or entry[0] is not shape_a or entry[1] is not shape_b:
+        # The entry holds the shapes: their ids cannot be reused while it exists.
+        entry = data.distance_solvers[key] = (shape_a, shape_b, coal.ComputeDistance(shape_a, shape_b))
+    return entry[2]
 
 
 def _distance_scratch(data: RobotData, transforms: int, results: int):
@@ -334,6 +363,7 @@ def distance_gradient_at(
 ) -> tuple[float, np.ndarray]:
     """:func:`satellite_distance_gradient` at the state ``data`` was last evaluated at (see
     :func:`closest_points_at`)."""
-    closest = closest_points_at(robot, data, target, target_placement, include_arm)
-    rate = robot.point_velocity_along(data, closest.chaser_joint_id, closest.chaser_point, closest.normal)
-    return closest.distance, -rate
+    # The witness point and normal are read straight from coal's result (no ClosestPoints copies).
+    distance, result, joint = _closest_pair(robot, data, target, target_placement, include_arm, True)
+    rate = robot.point_velocity_along(data, joint, result.getNearestPoint1(), result.normal)
+    return distance, -rate

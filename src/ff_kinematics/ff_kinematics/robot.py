@@ -62,6 +62,7 @@ class RobotData:
         "base_reaction",
         "configuration",
         "distance_results",
+        "distance_solvers",
         "distance_transforms",
         "geometry",
         "model",
@@ -86,6 +87,9 @@ class RobotData:
         one costs more than a box-cylinder distance, setting one a fifth of that."""
         self.distance_results: list = []
         """Reusable ``coal.DistanceResult`` of the same, one per body pair and one for the refinement."""
+        self.distance_solvers: dict = {}
+        """coal's distance functors of the same, one per pair of shapes (made once: making one costs more
+        than the solve)."""
 
 
 class _ThreadData(threading.local):
@@ -345,6 +349,8 @@ class FreeFloatingRobot:
         rhs = -(centroidal[:, self.velocity_columns] @ qdot)
         if momentum is not None:
             rhs += momentum
+        if data.base_factor is not None:  # A_b's LU factor at this state (the same solution, bit for bit)
+            return solve_factored(data.base_factor, rhs)
         return solve(centroidal[:, :6], rhs)
 
     def point_jacobian(self, data: RobotData, joint_id: int, point_world) -> np.ndarray:
@@ -500,10 +506,11 @@ class FreeFloatingRobot:
         model, pinocchio_data, ee = self.model, self._own(data).pinocchio, self.ee_frame_id
         reaction = self._base_reaction(data)
         body_jacobian = pin.getFrameJacobian(model, pinocchio_data, ee, LOCAL_WORLD_ALIGNED)
-        z = np.empty((6, model.nv))
+        z = np.empty((6, model.nv), order="F")
         z[:, self.velocity_columns] = weight
         z[:, :6] = -(weight @ reaction.T)
-        # Pinocchio's matrices are column-major views: contract them in that order, without a copy.
+        # Pinocchio's matrices are column-major views: contract them in that order, without a copy (z
+        # too is column-major, so its flattening is a view).
         y = solve_factored(data.base_factor, body_jacobian[:, :6].T @ z, transposed=True).ravel(order="F")
         z = z.ravel(order="F")
         configuration, velocity, columns = data.configuration, data.velocity, self.velocity_columns

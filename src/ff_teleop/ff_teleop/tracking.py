@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ff_kinematics.conventions import normalized_pose, pose_to_se3, se3_to_pose, skew
+from ff_kinematics.conventions import normalized_pose, pose_to_se3, se3_to_pose
 
 IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
 ZERO_TWIST = np.zeros(6)
@@ -117,9 +117,12 @@ def transfer_twist(twist: np.ndarray, from_point: np.ndarray, to_point: np.ndarr
 
     ``v₂ = v₁ + ω × (p₂ − p₁)``, the angular velocity unchanged.
     """
-    moved = np.array(twist, dtype=float)
-    moved[:3] += skew(twist[3:]) @ (to_point - from_point)
-    return moved
+    vx, vy, vz, wx, wy, wz = np.asarray(twist, dtype=float).tolist()
+    dx, dy, dz = (np.asarray(to_point, dtype=float) - from_point).tolist()
+    # ω × (p₂ − p₁) on Python floats: a 3-vector cross product costs less than through numpy arrays.
+    return np.array(
+        (vx + (wy * dz - wz * dy), vy + (wz * dx - wx * dz), vz + (wx * dy - wy * dx), wx, wy, wz)
+    )
 
 
 def rotate_twist(twist: np.ndarray, frame_quaternion: np.ndarray) -> np.ndarray:

@@ -156,6 +156,8 @@ def test_qos_adaptation_follows_rosbag2():
     mixed = subscription_for_offers([LIVE_OFFER, best_effort], 7)
     assert (mixed.reliability, mixed.durability) == ("best_effort", "transient_local")
     assert subscription_for_offers([LIVE_OFFER, QosProfile()], 7).durability == "volatile"
+    recorded = subscription_for_offers([LIVE_OFFER], 0, "keep_all")  # ff record's reader
+    assert (recorded.history, recorded.reliability) == ("keep_all", "reliable")
     played = publisher_for_recorded([LIVE_OFFER, LIVE_OFFER], 50)
     assert (played.history, played.depth, played.durability, played.deadline) == (
         "keep_last",

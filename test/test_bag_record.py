@@ -262,3 +262,37 @@ def test_record_rejects_a_selection_of_nothing_and_an_existing_output(tmp_path):
     taken = subprocess.run([*TOOL, "record", "-o", str(occupied), "--all"], capture_output=True, text=True)
     assert taken.returncode == 2 and "already exists" in taken.stderr
     assert sorted(p.name for p in Path(occupied).iterdir()) == ["keep.txt"]
+
+
+BURST = 1500  # more than the recorder's old keep-last depth (1000), less than a keep-all reader holds (5000)
+
+
+def test_a_burst_that_reached_the_recorders_host_while_its_executor_was_busy_is_recorded_whole(tmp_path):
+    """The defect of issue 22: a reliable writer delivers more than a keep-last reader history holds before
+    the recorder's executor takes them (after a partition, a repair burst plus every newer sample held back
+    until the gap is filled; here: the executor not spun while the burst arrives). Every sample the reader
+    acknowledged is the host's: the bag must hold all of them (with keep-last 1000 it held the newest 1000)."""
+    from rclpy.qos import HistoryPolicy
+    from std_msgs.msg import UInt64
+
+    from ff_bag.recorder import Recorder
+    from ff_bag.topics import TopicSelection
+    from ff_bag.writer import BagWriter
+
+    deep = QoSProfile(depth=6000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+    bag = tmp_path / "burst"
+    with ros_node("bag_burst_publisher") as node, ros_node("bag_burst_recorder") as recorder_node:
+        publisher = node.create_publisher(UInt64, "/burst/seq", deep)
+        writer = BagWriter(bag)
+        recorder = Recorder(recorder_node, writer, TopicSelection(("/burst/seq",)), report=lambda line: None)
+        spin_until(recorder_node, lambda: "/burst/seq" in recorder.topics, 30.0, "the recorder subscribed")
+        wait_for_subscribers(node, [publisher])
+        for value in range(BURST):
+            publisher.publish(UInt64(data=value))
+        # The recorder's executor is idle until its reader acknowledged every sample of the burst: then
+        # everything is in the reader's history, and one drain takes what that history kept.
+        assert publisher.wait_for_all_acked(ACK_TIMEOUT)
+        recorder.drain()
+        writer.close()
+    recorded = [deserialize_message(m.data, UInt64).data for m in BagReader(bag).messages(["/burst/seq"])]
+    assert sorted(recorded) == list(range(BURST)), f"{BURST - len(set(recorded))} of {BURST} not recorded"

@@ -127,13 +127,14 @@ def _policy(value, names: tuple[str, ...]) -> str:
     return str(value)
 
 
-def subscription_for_offers(offers: list[QosProfile], depth: int) -> QosProfile:
+def subscription_for_offers(offers: list[QosProfile], depth: int, history: str = "keep_last") -> QosProfile:
     """The QoS to subscribe with so every offering publisher connects (rosbag2's
-    ``adapt_request_to_offers``): reliable / transient-local only if all publishers offer it."""
+    ``adapt_request_to_offers``): reliable / transient-local only if all publishers offer it; the reader's
+    ``history`` is the caller's (``keep_all`` ignores ``depth``)."""
     reliable = bool(offers) and all(offer.reliability == "reliable" for offer in offers)
     transient_local = bool(offers) and all(offer.durability == "transient_local" for offer in offers)
     return QosProfile(
-        history="keep_last",
+        history=history,
         depth=depth,
         reliability="reliable" if reliable else "best_effort",
         durability="transient_local" if transient_local else "volatile",

@@ -32,8 +32,14 @@ from ff_bag.schema import type_description_hash
 from ff_bag.topics import TopicSelection
 from ff_bag.writer import BagWriter
 
-# Reader history: deep enough to hold ~50 ms at 20 kHz while the writer closes a chunk.
-SUBSCRIPTION_DEPTH = 1000
+# Reader history: keep-all (docs/bags.md#what-a-recorder-keeps). A keep-last reader that is full makes room
+# by dropping its oldest sample not yet taken, and a sample older than its oldest is dropped on arrival; either
+# way the sample is acknowledged, so the writer never resends it (Fast DDS DataReaderHistory). It fills when
+# the executor takes less than arrives: a stall, or a reliable writer's resend after a partition (the backlog
+# plus everything newer, held until the gap is repaired). Keep-last 1000 kept the newest 1000 of a 1500-sample
+# burst that arrived while the executor was idle (test_bag_record); keep-all kept all. A full keep-all reader
+# (Fast DDS max_samples, 5000 by default) refuses the sample unacknowledged, and the writer resends it.
+READER_HISTORY = "keep_all"
 EXECUTORS = ("single", "events")
 _SEQUENCE_MASK = 0xFFFFFFFF  # MCAP's sequence field is 32 bits
 
@@ -111,7 +117,7 @@ class Recorder:
             msg_class,
             name,
             self._callback(name, channel_id),
-            qos_to_rclpy(subscription_for_offers(offers, SUBSCRIPTION_DEPTH)),
+            qos_to_rclpy(subscription_for_offers(offers, 0, READER_HISTORY)),
             raw=True,
         )
         self.topics[name] = _RecordedTopic(type_name, channel_id, subscription)

@@ -95,9 +95,8 @@ def test_the_recorders_lost_nothing(two_hosts):
     (finding,) = sc.recorded_everything(two_hosts, "the faults above")
     values = finding.values
     assert values["robot_sent"] > 1000 and values["operator_sent"] > 1000
-    assert values["lost_robot"] == 0 and values["lost_operator"] == 0 and values["missed"] == 0, (
-        finding.measured
-    )
+    assert values["lost_robot"] == 0 and values["lost_operator"] == 0, finding.measured
+    assert values["missed"] == 0 and values["missed_robot"] == 0, finding.measured
     assert not any(values["gaps"].values()), values["gaps"]
 
 

@@ -761,6 +761,7 @@ def recorded_everything(s: TwoHostSuite, faults: str) -> list[m.Finding]:
     robot_sent, operator_sent = (int(words[2]) for words in ended)
     acknowledged = all(words[3] == "True" for words in ended)
     received_by_view = {int(r[3]) for r in s["probe_view"].observations["seq"]}
+    received_by_robot = {int(r[3]) for r in s["probe_robot"].observations["seq"]}
     for name in ("recorder_robot", "recorder_operator"):
         s.stop(name)
     robot_bag, operator_bag = s.workdir / "bag_robot", s.workdir / "bag_operator"
@@ -770,23 +771,29 @@ def recorded_everything(s: TwoHostSuite, faults: str) -> list[m.Finding]:
     lost_robot = m.lost_sequence_numbers(in_robot, robot_sent)
     lost_operator = m.lost_sequence_numbers(own_operator, operator_sent)
     missed = len(received_by_view - in_operator)
+    # The robot host's recorder likewise keeps every operator number that reached the robot host.
+    missed_robot = len(received_by_robot - set(recorded_values(robot_bag, "/faults/operator_seq")))
     across = m.lost_sequence_numbers(in_operator, robot_sent)
     gaps = sequence_gaps(robot_bag, LOCAL_TOPICS)
+    lost = lost_robot + lost_operator + missed + missed_robot  # each a count >= 0
     return [
         m.Finding(
             f"recorders through {faults}",
             "robot host's bag: every message published on the robot host; operator host's bag: every "
             "message it received",
             f"all acknowledged: {acknowledged}; robot bag: {lost_robot} of {robot_sent} robot sequence numbers missing, DDS sequence gaps on "
-            f"the robot's own topics {sum(gaps.values())} ({', '.join(f'{k} {v}' for k, v in gaps.items() if v) or 'none'}); operator bag: {lost_operator} of {operator_sent} of "
+            f"the robot's own topics {sum(gaps.values())} ({', '.join(f'{k} {v}' for k, v in gaps.items() if v) or 'none'}), "
+            f"{missed_robot} of the {len(received_by_robot)} operator messages the robot host received missing; "
+            f"operator bag: {lost_operator} of {operator_sent} of "
             f"its own missing, {missed} of the {len(received_by_view)} robot messages the operator host "
             f"received missing (its bag has {robot_sent - across} of the {robot_sent} robot numbers)",
-            lost=f"{lost_robot + lost_operator + missed}",
-            holds=lost_robot == 0 and lost_operator == 0 and missed == 0 and acknowledged,
+            lost=f"{lost}",
+            holds=lost == 0 and acknowledged,
             values={
                 "lost_robot": lost_robot,
                 "lost_operator": lost_operator,
                 "missed": missed,
+                "missed_robot": missed_robot,
                 "gaps": gaps,
                 "robot_sent": robot_sent,
                 "operator_sent": operator_sent,

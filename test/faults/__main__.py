@@ -11,6 +11,7 @@ its report goes to the work directory, not to docs/.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import os
@@ -25,9 +26,14 @@ from faults import scenarios as sc
 from faults.hosts import has_root
 from faults.measure import Finding
 from faults.suite import NodeSpec, TwoHostSuite, probes, recorders, robot_nodes, start_sequences
+from ff_teleop.link import LinkDirection
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-SESSIONS = ("link", "processes", "recorders")
+SESSIONS = ("link", "processes", "recorders", "delayed")
+# The delayed link's session: (uplink, downlink) one-way delays, s — a geostationary relay (0.6 s round
+# trip), and ETS-VII's and ROTEX's 7 s round trip — each with this jitter (a fraction) and loss.
+DELAYED_LINKS = ((0.3, 0.25), (3.5, 3.0))
+LINK_JITTER, LINK_LOSS = 0.1, 0.01
 
 
 def old_teleop(spec: NodeSpec, revision: str, work: pathlib.Path) -> NodeSpec:
@@ -84,6 +90,45 @@ def link_session(work, nodes, say, twist_qos) -> list:
         findings += say(
             lambda: sc.recorded_everything(s, "every fault above and a 1 s SIGSTOP of each recorder")
         )
+    return findings
+
+
+def measured_over(link, rows: list) -> list:
+    """``rows``, each with the delays ``link`` measured while it ran."""
+    for row in rows:
+        row.measured += f"; link measured: {sc.link_brief(link)}"
+        row.values["link"] = link.measured
+    return rows
+
+
+def delayed_session(work, nodes, say, twist_qos) -> list:
+    """ff_teleop flown over the packet-level delayed link, its ``expected_link_delay`` the uplink's
+    largest delay (restarted for each link, before the link is delayed)."""
+    from ff_kinematics import FreeFloatingRobot
+
+    robot_model = FreeFloatingRobot.reference("tecsas")
+    findings = []
+    with TwoHostSuite(work, [*nodes, *probes(twist_qos)]) as s:
+        s["probe_robot"].wait_for_observation("target", 10, timeout=60.0)
+        teleop = s.specs["ff_teleop"]
+        for seed, (up, down) in enumerate(DELAYED_LINKS):
+            uplink = LinkDirection(up, LINK_JITTER, LINK_LOSS)
+            downlink = LinkDirection(down, LINK_JITTER, LINK_LOSS)
+            expected = up * (1.0 + LINK_JITTER)
+            s.specs["ff_teleop"] = dataclasses.replace(
+                teleop, argv=(*teleop.argv, "-p", f"expected_link_delay:={expected:.6g}")
+            )
+            s.restart("ff_teleop")
+            s["probe_robot"].wait_for_observation("status", 10, timeout=60.0)
+            over = f"the delayed link ({sc.describe(uplink)} up)"
+            with sc.DelayedLink(s, uplink, downlink, seed=4 * seed) as link:
+                rows = say(lambda link=link: sc.delayed_twist(s, link))
+                rows += say(lambda link=link: sc.silent_link_tracking(s, link, robot_model))
+            findings += measured_over(link, rows) + say([sc.link_finding(link, "the two rows above")])
+            # A link of its own for the partition: the datagrams it drops are no loss of the link's.
+            with sc.DelayedLink(s, uplink, downlink, seed=4 * seed + 2) as link:
+                rows = say(lambda e=expected, o=over: sc.partition_while_commanding(s, e + 2.0, e, o))
+            findings += measured_over(link, rows)
     return findings
 
 
@@ -164,6 +209,9 @@ def main(argv=None) -> int:
             findings += link_session(work / "link", link_nodes, say, twist_qos)
         elif session == "processes":
             findings += processes_session(work / "processes", nodes, say, twist_qos)
+        elif session == "delayed":
+            link_nodes = [n for n in nodes if n.name in ("ff_sim", "ff_teleop")]
+            findings += delayed_session(work / "delayed", link_nodes, say, twist_qos)
         else:
             findings += recorders_session(work / "recorders", say)
         load.append(os.getloadavg()[0])

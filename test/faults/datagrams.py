@@ -8,7 +8,8 @@ share). The sender prints ``ready``; on SIGINT/SIGTERM it stops, sends an end da
 it sent (:data:`END_COPIES` times: the link may lose some) and prints ``sent N``. The receiver prints
 ``ready``, ``ended N`` on the first end datagram, and on SIGINT/SIGTERM one line ``datagrams {json}``:
 sent (from the end datagram), received, lost, duplicates, reordered (arrived after a higher number) and
-the one-way delays measured (:func:`ff_teleop.link.delay_summary`).
+the one-way delay of each datagram received (s, in the order received; the harness summarises them).
+Standard library only: it starts at once.
 """
 
 import argparse
@@ -18,8 +19,6 @@ import socket
 import struct
 import sys
 import time
-
-from ff_teleop.link import delay_summary
 
 FORMAT = "!qQ"  # number (-1: the end datagram, then its second field is the count sent), sent ns
 END_COPIES = 5
@@ -82,7 +81,7 @@ def receive(port: int) -> int:
         "lost": None if sent is None else sent - len(numbers),
         "duplicates": duplicates,
         "reordered": reordered,
-        "delays": delay_summary(delays),
+        "delays": [round(d, 6) for d in delays],
     }
     print("datagrams " + json.dumps(result), flush=True)
     return 0

@@ -10,7 +10,7 @@ from the rmw message info (system clock; both hosts share the machine's clock):
 
     robot: cmd (joint_velocity_commands), status (code, stamp ns, command_stamp ns, text), twist_rel /
            twist_be (~/twist_cmds by a reliable / best-effort reader: stamp ns, vx), js (stamp ns, q, qdot),
-           base (base_pose: stamp ns, x y z qx qy qz qw), manip (ff_kinematics' manipulability), seq
+           base (base_pose: stamp ns, x y z qx qy qz qw), target (target_pose: likewise), manip (ff_kinematics' manipulability), seq
     view:  js_rel / js_be (joint_states by a reliable / best-effort reader: stamp ns), seq
 
 Commands (stdin): ``seq N`` starts the sequence numbers once N subscriptions matched, ``seq_end`` stops
@@ -20,7 +20,8 @@ acknowledged them (or 30 s passed); ``twist RATE STAMP_OFFSET vx vy vz wx wy wz`
 (``twist_reliable ...``: from a reliable writer, depth 10, as a third-party station's may be);
 ``unstamped RATE vx ...`` publishes geometry_msgs/Twist on ``/ff_teleop/twist_cmds_unstamped`` (reliable
 writer); ``stop`` stops publishing (the node stays alive, and so do its writers); ``pause true|false``
-and ``mode jog|track`` call ff_teleop's services, ``reset q1 ... q7`` ff_sim's, and print ``response
+and ``mode jog|track`` call ff_teleop's services, ``reset q1 ... q7 [target x y z qx qy qz qw wx wy wz]``
+ff_sim's (the target's pose and angular velocity too, if given), and print ``response
 <name> <sent ns> <received ns> <success> <message>``; ``quit`` (or SIGINT) ends it, printing
 ``published <t ns> <count>`` (sequence numbers sent).
 
@@ -110,6 +111,7 @@ class Probe:
                 100,
             )
             node.create_subscription(PoseStamped, "/base_pose", self.observer("base", pose_values), 100)
+            node.create_subscription(PoseStamped, "/target_pose", self.observer("target", pose_values), 100)
             node.create_subscription(
                 Float64, "/ff_kinematics/manipulability", self.observer("manip", lambda m: [m.data]), 100
             )
@@ -180,8 +182,17 @@ class Probe:
             acked = self.seq_pub.wait_for_all_acked(Duration(seconds=float(args[0]) if args else 30.0))
             self.emit("sequence_ended", time.time_ns(), self.seq, acked)
         elif verb == "reset":  # ff_sim back to the joint positions given, base at the origin
-            positions = [float(v) for v in args]
-            request = ResetSimulation.Request(joint_positions=positions, base_pose=[0.0] * 6 + [1.0])
+            joints, target = (
+                (args[: args.index("target")], args[args.index("target") + 1 :])
+                if "target" in args
+                else (args, [])
+            )
+            request = ResetSimulation.Request(
+                joint_positions=[float(v) for v in joints], base_pose=[0.0] * 6 + [1.0]
+            )
+            if target:  # its pose and angular velocity (rad/s, world axes)
+                request.target_pose = [float(v) for v in target[:7]]
+                request.target_angular_velocity = [float(v) for v in target[7:10]]
             self.call("reset", self.reset, request)
         elif verb == "mode":
             mode = SetTeleopMode.Request.MODE_TRACK if args[0] == "track" else SetTeleopMode.Request.MODE_JOG

@@ -69,13 +69,13 @@ def figure_partitions(findings, path: pathlib.Path) -> bool:
             axis.axvline((when - t0) * m.NS, color="k", linestyle=":", linewidth=0.8)
             axis.text((when - t0) * m.NS, axis.get_ylim()[1] * 0.9, f" {name}", fontsize=7)
         if "last arrival" in events:
-            bound = (events["last arrival"] - t0) * m.NS + m.STOP_BOUND
+            bound = (events.get("in effect", events["last arrival"]) - t0) * m.NS + m.STOP_BOUND
             axis.axvline(bound, color="r", linestyle="--", linewidth=0.8)
         axis.set_title(finding.fault, fontsize=9)
         axis.grid(True, alpha=0.3)
         axis.set_ylabel("deg/s | s")
     axes[0, 0].legend(fontsize=7, loc="upper right")
-    axes[-1, 0].set_xlabel("s from the cut (red dashed: the stop bound after the last arrival)")
+    axes[-1, 0].set_xlabel("s from the cut (red dashed: the stop bound after the last twist took effect)")
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     plt.close(figure)

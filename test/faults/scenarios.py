@@ -8,7 +8,9 @@ a deadline.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
 import math
 import os
 import subprocess
@@ -18,7 +20,8 @@ import time
 import numpy as np
 
 from faults import measure as m
-from faults.suite import CONTROL_NICENESS, Q_START, RECORD_SPLIT, TwoHostSuite, python_module
+from faults.suite import CONTROL_NICENESS, Q_START, RECORD_SPLIT, HostProcess, TwoHostSuite, python_module
+from ff_teleop.link import LinkDirection, delay_summary
 
 TWIST = (0.01, 0.0, 0.005, 0.0, 0.0, 0.0)  # m/s, rad/s, world axes: a slow jog
 OPERATOR_RATE = 50.0  # Hz, as operator_station
@@ -66,16 +69,25 @@ def wait_cycles(s: TwoHostSuite, count: int) -> None:
     s["probe_robot"].wait_for_observation("cmd", count, timeout=count * m.CYCLE * 5 + 10.0)
 
 
-def reset_sim(s: TwoHostSuite) -> None:
+def reset_sim(s: TwoHostSuite, target=None) -> None:
+    """ff_sim's arm back to Q_START, its base at the origin (and its target at ``target``: pose
+    ``x y z qx qy qz qw`` and angular velocity, rad/s, world axes, if given)."""
     robot = s["probe_robot"]
     mark = len(robot.lines)
-    robot.send("reset " + " ".join(str(v) for v in Q_START))
+    robot.send(
+        " ".join(
+            ["reset", *map(str, Q_START), *(["target", *(f"{v:.9g}" for v in target)] if target else [])]
+        )
+    )
     robot.wait_for_line(r"^response reset .* True", timeout=20.0, after=mark)
 
 
 # --------------------------------------------------------------------------------- partitions
-def partition_while_commanding(s: TwoHostSuite, seconds: float) -> list[m.Finding]:
-    """The operator commands throughout; the link is cut for ``seconds``, then healed."""
+def partition_while_commanding(
+    s: TwoHostSuite, seconds: float, expected_delay: float = 0.0, over: str = ""
+) -> list[m.Finding]:
+    """The operator commands throughout; the link is cut for ``seconds``, then healed. ``expected_delay``:
+    ff_teleop's ``expected_link_delay`` (the link ``over`` which it runs, if not the plain one)."""
     robot = s["probe_robot"]
     start_commanding(s)
     wait_cycles(s, 100)
@@ -90,7 +102,7 @@ def partition_while_commanding(s: TwoHostSuite, seconds: float) -> list[m.Findin
     wait_cycles(s, 50)
     stop_commanding(s)
     wait_at_rest(s)
-    return [analyse_partition(robot.observations, t_cut, t_heal, seconds)]
+    return [analyse_partition(robot.observations, t_cut, t_heal, seconds, expected_delay, over)]
 
 
 def _moving_after(robot, t_ns: int) -> bool:
@@ -99,8 +111,13 @@ def _moving_after(robot, t_ns: int) -> bool:
     )
 
 
-def analyse_partition(obs, t_cut: int, t_heal: int, seconds: float) -> m.Finding:
-    held, last = last_arrival(obs, t_cut, t_heal)
+def analyse_partition(
+    obs, t_cut: int, t_heal: int, seconds: float, expected_delay: float = 0.0, over: str = ""
+) -> m.Finding:
+    """The stop bound counts from when the last twist took effect: its arrival, or over a link with an
+    ``expected_delay`` its stamp plus that delay (:func:`ff_teleop.command_age.due_at`)."""
+    held, arrival = last_arrival(obs, t_cut, t_heal)
+    last = max(arrival, held + int(expected_delay * 1e9))
     times, values = m.commands(m.window(obs["cmd"], last, None))
     go = m.moving(values)
     first_fresh = m.first_cycle_on(obs["status"], held + 1)  # ff_teleop's first cycle on a newer twist
@@ -135,13 +152,17 @@ def analyse_partition(obs, t_cut: int, t_heal: int, seconds: float) -> m.Finding
         "events": {
             "cut": t_cut,
             "heal": t_heal,
-            "last arrival": last,
+            "last arrival": arrival,
+            "in effect": last,
             "held stamp": held,
             "first fresh cycle": first_fresh,
         },
     }
+    since = (
+        "arrived" if not expected_delay else f"took effect (stamp + expected_link_delay {expected_delay:g} s)"
+    )
     if stopped:
-        measured = f"zero {m.fmt_ms(stop_latency)} after the last twist arrived"
+        measured = f"zero {m.fmt_ms(stop_latency)} after the last twist {since}"
     else:
         ramp = (
             float(np.abs(values[times < first_fresh]).max(axis=1).min())
@@ -158,9 +179,10 @@ def analyse_partition(obs, t_cut: int, t_heal: int, seconds: float) -> m.Finding
     ) and not late.any()
     holds = holds and bool(stale) and ("no command" in reason or "stamped" in reason)
     return m.Finding(
-        f"partition {seconds:g} s while commanding",
-        f"joint commands zero within {m.fmt_ms(m.STOP_BOUND)} of the last arrival "
-        "(incoming_command_timeout + stop_time + one cycle); status COMMAND_STALE",
+        f"partition {seconds:g} s while commanding" + (f" over {over}" if over else ""),
+        f"joint commands zero within {m.fmt_ms(m.STOP_BOUND)} of the last "
+        + ("arrival" if not expected_delay else "twist's taking effect")
+        + " (incoming_command_timeout + stop_time + one cycle); status COMMAND_STALE",
         measured,
         holds=holds,
         values=values_,
@@ -371,31 +393,182 @@ def analyse_loss(run: dict, baseline: dict, robot_model) -> m.Finding:
 
 
 # --------------------------------------------------------------------------------------- delay
-def delayed_link(s: TwoHostSuite, delay: float, seconds: float = 3.0) -> list[m.Finding]:
-    """Every packet over the link held ``delay`` s (NFQUEUE, both ways) while the operator commands."""
-    from faults.suite import HostProcess
+DATAGRAM_PORT = 47000
+DATAGRAM_RATE = 100.0  # Hz each way: the link measured beside the DDS traffic, a small share of it
 
-    holders = []
-    for host in (s.hosts.operator, s.hosts.robot):
-        spec = python_module(
-            f"delay_{host.name}", host.name, "faults.nfqueue", "^ready", "--delay", str(delay)
+
+class DelayedLink:
+    """Context manager: the link delayed, jittered and made lossy per direction by two NFQUEUE holders
+    (``faults.nfqueue``: the uplink's on the robot host, the downlink's on the operator host), and
+    measured each way by numbered datagrams (``faults.datagrams``). On leaving, :attr:`measured` has per
+    direction the holder's summary (its holds, drops, unseen and reordered packets, CPU) and the
+    datagrams' (one-way delays, lost, reordered)."""
+
+    def __init__(self, s: TwoHostSuite, uplink: LinkDirection, downlink: LinkDirection, seed: int = 0):
+        self.s, self.seed = s, seed
+        self.directions = {"uplink": uplink, "downlink": downlink}
+        ops, rb = s.hosts.operator, s.hosts.robot
+        # direction: (its receiving host, its sending host)
+        self.ends = {"uplink": (rb, ops), "downlink": (ops, rb)}
+        self.processes: dict[str, HostProcess] = {}
+        self.measured: dict[str, dict] = {}
+
+    def _start(self, name: str, host, module: str, *args, niceness: int = 0) -> HostProcess:
+        spec = dataclasses.replace(python_module(name, host.name, module, "^ready", *args), niceness=niceness)
+        process = HostProcess(spec, host, self.s.env, self.s.workdir)
+        self.processes[name] = process
+        return process
+
+    def __enter__(self) -> DelayedLink:
+        """The holders first (a queue no holder reads drops its packets), then the datagrams' receivers,
+        then their senders (a datagram sent to no receiver would count as lost)."""
+        try:
+            started = []
+            for index, (name, d) in enumerate(self.directions.items()):
+                # The holder is the network: it runs at the control loop's priority, not to be starved.
+                started.append(self._start(f"delay_{name}", self.ends[name][0], "faults.nfqueue", "--delay", str(d.delay),
+                                           "--jitter", str(d.jitter), "--loss", str(d.loss),
+                                           "--seed", str(self.seed + 2 * index), niceness=CONTROL_NICENESS))  # fmt: skip
+            self._ready(started)
+            for name in self.directions:
+                self.s.hosts.queue_to(self.ends[name][0], 0)
+            self._ready([self._start(f"datagrams_in_{name}", self.ends[name][0], "faults.datagrams", "receive",
+                                     str(DATAGRAM_PORT)) for name in self.directions])  # fmt: skip
+            self._ready([self._start(f"datagrams_out_{name}", self.ends[name][1], "faults.datagrams", "send",
+                                     self.ends[name][0].address, str(DATAGRAM_PORT), str(DATAGRAM_RATE))
+                         for name in self.directions])  # fmt: skip
+        except BaseException:
+            self.__exit__(*sys.exc_info())
+            raise
+        up, down = (describe(d) for d in self.directions.values())
+        self.s.mark(f"link delayed: uplink {up}, downlink {down}")
+        return self
+
+    @staticmethod
+    def _ready(processes: list[HostProcess]) -> None:
+        for process in processes:
+            process.wait_for_line("^ready", timeout=60.0)
+
+    def __exit__(self, *exc) -> None:
+        """Stop the datagrams, wait for the last to cross (the end datagram), stop the holders."""
+        for name in self.directions:
+            if f"datagrams_out_{name}" in self.processes:
+                self.processes[f"datagrams_out_{name}"].stop()
+        for name, d in self.directions.items():
+            receiver = self.processes.get(f"datagrams_in_{name}")
+            if receiver is not None and (not exc or exc[0] is None):
+                receiver.wait_for_line("^ended ", timeout=2 * d.delay * (1 + d.jitter) + 30.0)
+        for name in self.directions:
+            if f"datagrams_in_{name}" in self.processes:
+                self.processes[f"datagrams_in_{name}"].stop()
+        for name in self.directions:
+            holder = self.processes.get(f"delay_{name}")
+            if holder is not None:
+                with contextlib.suppress(RuntimeError):
+                    self.s.hosts.unqueue(self.ends[name][0])
+                holder.stop()
+        self.s.mark("link delay removed")
+        for name in self.directions:
+            datagrams = _json_line(self.processes.get(f"datagrams_in_{name}"), "datagrams")
+            if datagrams:
+                datagrams["delays"] = delay_summary(datagrams["delays"])
+            self.measured[name] = {"holder": _json_line(self.processes.get(f"delay_{name}"), "holder"),
+                                   "datagrams": datagrams}  # fmt: skip
+
+    @property
+    def expected_delay(self) -> float:
+        """The uplink's largest delay: ff_teleop's ``expected_link_delay`` for it."""
+        uplink = self.directions["uplink"]
+        return uplink.delay * (1.0 + uplink.jitter)
+
+
+def _json_line(process: HostProcess | None, key: str) -> dict:
+    line = next((ln for ln in (process.lines if process else []) if ln.startswith(key + " ")), None)
+    return json.loads(line.split(" ", 1)[1]) if line else {}
+
+
+def describe(direction: LinkDirection) -> str:
+    return f"{direction.delay:g} s ± {100 * direction.jitter:g} %, loss {100 * direction.loss:g} %"
+
+
+def distribution(summary: dict) -> str:
+    """'median [p5, p95], max' of a :func:`~ff_teleop.link.delay_summary`, in s."""
+    if not summary.get("count"):
+        return "none measured"
+    return (
+        f"median {summary['median_s']:.3f} s [p5 {summary['p5_s']:.3f}, p95 {summary['p95_s']:.3f}], "
+        f"max {summary['max_s']:.3f} s ({summary['count']})"
+    )
+
+
+def link_report(link: DelayedLink) -> str:
+    """The delays the link measured, per direction, as reported next to a result."""
+    parts = []
+    for name, measured in link.measured.items():
+        holder, datagrams = measured.get("holder", {}), measured.get("datagrams", {})
+        parts.append(
+            f"{name} {describe(link.directions[name])}: datagrams {distribution(datagrams.get('delays', {}))}, "
+            f"{datagrams.get('lost')} of {datagrams.get('sent')} lost, {datagrams.get('reordered')} reordered; "
+            f"holder {holder.get('queued')} packets ({holder.get('packets_per_s')}/s), {holder.get('dropped')} dropped, "
+            f"{holder.get('unseen')} unseen, CPU {100 * holder.get('cpu_fraction', math.nan):.1f} % of a core"
         )
-        spec = dataclasses.replace(spec, niceness=CONTROL_NICENESS)  # it is the network: not to be starved
-        holder = HostProcess(spec, host, s.env, s.workdir)
-        holder.wait_for_line("^ready", timeout=30.0)
-        s.hosts.queue_to(host, 0)
-        holders.append(holder)
-    s.mark(f"delay {delay:g} s")
+    return "; ".join(parts)
+
+
+def link_brief(link: DelayedLink) -> str:
+    """The one-way delays the datagrams measured, per direction: what a result over the link is next to."""
+    return ", ".join(
+        f"{name} {distribution(measured.get('datagrams', {}).get('delays', {}))}"
+        for name, measured in link.measured.items()
+    )
+
+
+def link_finding(link: DelayedLink, during: str) -> m.Finding:
+    """The delayed link itself, measured while ``during`` ran over it: a row of its own."""
+    return m.Finding(
+        f"the delayed link (NFQUEUE holders), uplink {describe(link.directions['uplink'])}, "
+        f"downlink {describe(link.directions['downlink'])}",
+        "each direction a FIFO: no packet reordered or unseen by its holder, datagram loss within 4 sigma "
+        "of the loss set, each datagram's delay within delay * (1 ± jitter) (+ 20 ms)",
+        f"during {during}: {link_report(link)}",
+        lost=", ".join(f"{name} {v.get('datagrams', {}).get('lost')}" for name, v in link.measured.items()),
+        holds=link_honest(link),
+        values={"link": link.measured},
+    )
+
+
+def link_honest(link: DelayedLink) -> bool:
+    """Each direction a FIFO that loses only what its loss draws: no packet unseen by the holder or
+    reordered, datagrams in order, their loss within 4 standard deviations of the binomial's mean, and
+    every datagram's delay within delay * [1 - jitter, 1 + jitter] (plus 20 ms for the hosts)."""
+    for name, d in link.directions.items():
+        holder, datagrams = link.measured[name].get("holder", {}), link.measured[name].get("datagrams", {})
+        if not holder or not datagrams or datagrams.get("sent") is None:
+            return False
+        sent = datagrams["sent"]
+        spread = 4.0 * math.sqrt(sent * d.loss * (1.0 - d.loss))
+        delays = datagrams["delays"]
+        if (
+            holder["unseen"] or holder["overflows"] or holder["reordered"] or datagrams["reordered"]
+            or datagrams["duplicates"] or abs(datagrams["lost"] - d.loss * sent) > spread + 0.5
+            or not delays.get("count")
+            or delays["min_s"] < d.delay * (1 - d.jitter) - 1e-3
+            or delays["max_s"] > d.delay * (1 + d.jitter) + 0.02
+        ):  # fmt: skip
+            return False
+    return True
+
+
+def delayed_link(s: TwoHostSuite, delay: float, seconds: float = 3.0) -> list[m.Finding]:
+    """Every packet over the link held ``delay`` s (NFQUEUE, both ways) while the operator commands;
+    ff_teleop as the suite runs it (its ``expected_link_delay``)."""
     robot = s["probe_robot"]
     start = {key: len(robot.observations[key]) for key in ("cmd", "status", TELEOP_READER)}
-    s["probe_operator"].send(twist_line())
-    t0 = s.mark("commanding")
-    robot.wait_for_observation("cmd", int(seconds / m.CYCLE), timeout=seconds * 5 + 10)
-    t1 = stop_commanding(s)
-    for host, holder in zip((s.hosts.operator, s.hosts.robot), holders, strict=True):
-        s.hosts.unqueue(host)
-        holder.stop()
-    s.mark("delay removed")
+    with DelayedLink(s, LinkDirection(delay), LinkDirection(delay)) as link:
+        s["probe_operator"].send(twist_line())
+        t0 = s.mark("commanding")
+        robot.wait_for_observation("cmd", int(seconds / m.CYCLE), timeout=seconds * 5 + 10)
+        t1 = stop_commanding(s)
     wait_at_rest(s)
     obs = robot.observations
     received, stamps = m.twists(m.window(obs[TELEOP_READER][start[TELEOP_READER] :], t0, t1, column=1))
@@ -406,7 +579,6 @@ def delayed_link(s: TwoHostSuite, delay: float, seconds: float = 3.0) -> list[m.
     stale = m.fraction([st[1] == m.COMMAND_STALE for st in sts])
     reasons = m.reason_kinds(st[2] for st in sts if st[1] == m.COMMAND_STALE)
     follows = delay + 0.002 < m.INCOMING_COMMAND_TIMEOUT
-    held = [ln for h in holders for ln in h.lines if ln.startswith("delayed")]
     return [
         m.Finding(
             f"delay {1e3 * delay:.0f} ms each way (NFQUEUE holder)",
@@ -415,11 +587,150 @@ def delayed_link(s: TwoHostSuite, delay: float, seconds: float = 3.0) -> list[m.
             f"twist latency median {1e3 * np.median(latency):.1f} ms, max {1e3 * latency.max():.1f} ms; "
             f"{100 * stale:.1f} % of cycles stale"
             + (f" ({'; '.join(reasons)})" if reasons else "")
-            + f"; arm {'moving' if moving_fraction(values) > 0.5 else 'at rest'}",
-            holds=(stale < 0.02 and moving_fraction(values) > 0.9)
-            if follows
-            else (stale == 1.0 and not m.moving(values).any()),
-            values={"latency": latency, "stale_fraction": stale, "holders": held},
+            + f"; arm {'moving' if moving_fraction(values) > 0.5 else 'at rest'}; link: {link_report(link)}",
+            holds=(
+                (stale < 0.02 and moving_fraction(values) > 0.9)
+                if follows
+                else (stale == 1.0 and not m.moving(values).any())
+            )
+            and link_honest(link),
+            values={"latency": latency, "stale_fraction": stale, "link": link.measured},
+        )
+    ]
+
+
+def delayed_twist(s: TwoHostSuite, link: DelayedLink, seconds: float = 3.0) -> list[m.Finding]:
+    """Over ``link`` (entered), ff_teleop's ``expected_link_delay`` its uplink's largest delay: the
+    operator's twists move the arm, each taking effect at its stamp plus that delay — not before — and
+    the command in effect is never stale."""
+    expected = link.expected_delay
+    reset_sim(s)
+    robot = s["probe_robot"]
+    start = {key: len(robot.observations[key]) for key in ("cmd", "status", TELEOP_READER)}
+    t0 = start_commanding(s)
+    robot.wait_for_observation("cmd", int(seconds / m.CYCLE), timeout=seconds * 5 + 10)
+    t1 = stop_commanding(s)
+    wait_at_rest(s, timeout=expected + 10.0)
+    obs = {key: robot.observations[key][start[key] :] for key in start}
+    sts = m.statuses(m.window(obs["status"], t0, None))
+    first = next(st for st in sts if st[3] >= t0)  # ff_teleop's first cycle on one of these twists
+    times, values = m.commands(m.window(obs["cmd"], t0, None))
+    moved = int(times[m.moving(values)][0])
+    effect = (first[0] - first[3]) * m.NS  # that cycle's time after the twist's stamp
+    early = bool(m.moving(values)[times < first[3] + int((expected - m.CYCLE) * 1e9)].any())
+    steady = [st for st in sts if first[0] + int(0.5e9) <= st[0] < t1]
+    stale = m.fraction([st[1] == m.COMMAND_STALE for st in steady])
+    kinds = m.reason_kinds(st[2] for st in steady if st[1] == m.COMMAND_STALE)
+    reasons = f" ({'; '.join(kinds)})" if kinds else ""
+    ages = np.array([(st[0] - st[3]) * m.NS for st in steady if st[1] != m.COMMAND_STALE])
+    received, stamps = m.twists(m.window(obs[TELEOP_READER], t0, None, column=1))
+    latency = (received - stamps) * m.NS
+    _, running = m.commands(m.window(obs["cmd"], first[0] + int(0.5e9), t1))
+    holds = (
+        expected - m.CYCLE <= effect <= expected + m.INCOMING_COMMAND_TIMEOUT
+        and not early
+        and stale < 0.02
+        and moving_fraction(running) > 0.9
+        and len(ages) > 0
+        and ages.max() <= expected + m.INCOMING_COMMAND_TIMEOUT
+    )
+    return [
+        m.Finding(
+            f"twists over the delayed link, uplink {describe(link.directions['uplink'])}, "
+            f"expected_link_delay {expected:.3g} s",
+            "each twist moves the arm at its stamp + expected_link_delay (not before); the command in "
+            "effect is never stale (< 2 % of cycles, its age within expected_link_delay + "
+            "incoming_command_timeout)",
+            f"first twist in effect {effect:.3f} s after its stamp, the arm moving {(moved - t0) * m.NS:.3f} s "
+            f"after the first was sent{' (moved EARLIER)' if early else ''}; {100 * stale:.1f} % of cycles stale{reasons}; "
+            f"age of the command in effect median {np.median(ages) if len(ages) else math.nan:.3f} s, max "
+            f"{ages.max() if len(ages) else math.nan:.3f} s; twists stamp to arrival on the robot host: "
+            f"{distribution(delay_summary(latency))}",
+            holds=holds,
+            values={
+                "effect": effect,
+                "early": early,
+                "stale_fraction": stale,
+                "ages": ages,
+                "latency": latency,
+            },
+        )
+    ]
+
+
+SPIN_RATE = math.radians(4.0)  # rad/s about the target's z axis, as test_link_partition's target
+TRACK_TOLERANCE = (0.01, math.radians(3.0))  # m, rad: the capture tolerance until the grasp issue's lands
+
+
+def silent_link_tracking(
+    s: TwoHostSuite, link: DelayedLink, robot_model, seconds: float = 5.0
+) -> list[m.Finding]:
+    """Over ``link`` (entered): the target spinning, ``mode track`` sent over the uplink, then the operator
+    silent for ``seconds``: ff_teleop's on-board loop holds the tool on its pose relative to the
+    target (measured from ff_sim's joint states, base and target poses, by the robot model), moving
+    with it, and never halts (no COMMAND_STALE)."""
+    import pinocchio as pin
+
+    from ff_kinematics import TargetSatellite
+
+    robot, operator = s["probe_robot"], s["probe_operator"]
+    still = [float(v) for v in robot.observations["target"][-1][4:11]]  # to put back afterwards
+    # The target placed with its docking point on the tool (its grasp pose), spinning about its z axis.
+    tool = pin.XYZQUATToSE3(robot_model.ee_pose(np.array(Q_START), np.array([0.0] * 6 + [1.0])))
+    placed = tool * TargetSatellite.reference().grasp_placement.inverse()
+    reset_sim(s, [*pin.SE3ToXYZQUAT(placed), *(placed.rotation @ np.array([0.0, 0.0, SPIN_RATE]))])
+    mark = len(operator.lines)
+    t_sent = s.mark("mode track sent")
+    operator.send("mode track")
+    line = operator.wait_for_line(r"^response mode ", timeout=4 * link.expected_delay + 30.0, after=mark)
+    t_answer = int(line.split()[3])
+    t_begin = s.mark("tracking, the operator silent")
+    robot.wait(
+        lambda: any(int(r[2]) > t_begin + int(seconds * 1e9) for r in robot.observations["js"][-5:]),
+        seconds + 30.0,
+        f"{seconds:g} s of tracking",
+    )
+    t_end = s.mark("tracking measured")
+    mark = len(operator.lines)
+    operator.send("mode jog")
+    operator.wait_for_line(r"^response mode ", timeout=4 * link.expected_delay + 30.0, after=mark)
+    reset_sim(s, [*still, 0.0, 0.0, 0.0])
+    obs = robot.observations
+    bases = {int(r[3]): np.array([float(v) for v in r[4:11]]) for r in obs["base"]}
+    targets = {int(r[3]): np.array([float(v) for v in r[4:11]]) for r in obs["target"]}
+    relative = []
+    for r in m.window(obs["js"], t_begin, t_end):
+        stamp = int(r[3])
+        if stamp in bases and stamp in targets:
+            tool = pin.XYZQUATToSE3(robot_model.ee_pose(np.array([float(v) for v in r[4:11]]), bases[stamp]))
+            relative.append(pin.XYZQUATToSE3(targets[stamp]).inverse() * tool)
+    offsets = [relative[0].inverse() * pose_ for pose_ in relative]
+    position = max(float(np.linalg.norm(o.translation)) for o in offsets)
+    angle = max(float(np.linalg.norm(pin.log3(o.rotation))) for o in offsets)
+    sts = m.statuses(m.window(obs["status"], t_begin, t_end))
+    stale = [st for st in sts if st[1] == m.COMMAND_STALE]
+    _, values = m.commands(m.window(obs["cmd"], t_begin, t_end))
+    followed = moving_fraction(values)
+    target_turned = math.degrees(SPIN_RATE * (t_end - t_begin) * m.NS)
+    holds = (
+        len(relative) > 100
+        and position < TRACK_TOLERANCE[0]
+        and angle < TRACK_TOLERANCE[1]
+        and not stale
+        and followed > 0.9
+    )
+    texts = m.reason_kinds(st[2] for st in sts)
+    return [
+        m.Finding(
+            f"tracking, the link silent {seconds:g} s, uplink {describe(link.directions['uplink'])}",
+            f"the tool holds its pose on the spinning target's docking frame (within {1e3 * TRACK_TOLERANCE[0]:.0f} mm, "
+            f"{math.degrees(TRACK_TOLERANCE[1]):.0f} deg) and moves with it; no COMMAND_STALE",
+            f"tool off its pose relative to the target by at most {1e3 * position:.1f} mm, {math.degrees(angle):.2f} deg "
+            f"while the target turned {target_turned:.1f} deg; arm moving in {100 * followed:.0f} % of cycles; "
+            f"{len(stale)} stale cycles; status {'; '.join(texts)[:120]!r}; `mode track` answered "
+            f"{(t_answer - t_sent) * m.NS:.2f} s after it was sent",
+            holds=holds,
+            values={"position": position, "angle": angle, "stale": len(stale), "followed": followed},
         )
     ]
 

@@ -37,6 +37,7 @@ OBSERVATIONS = {
     "js_be",
     "seq",
     "base",
+    "target",
     "manip",
 }  # faults.probe's keys
 # Tool on the docking point of a still target, as in test_teleop_node: room to jog in every direction.

@@ -214,6 +214,8 @@ def main(argv=None) -> int:
             findings += delayed_session(work / "delayed", link_nodes, say, twist_qos)
         else:
             findings += recorders_session(work / "recorders", say)
+        for finding in findings:
+            finding.values.setdefault("session", session)
         load.append(os.getloadavg()[0])
     elapsed = time.monotonic() - started
     target = args.report if not args.teleop_from else work / "faults.md"
@@ -224,7 +226,7 @@ def main(argv=None) -> int:
         "teleop_from": args.teleop_from,
         "work": str(work),
     }
-    report.write(target, findings, context)
+    report.write(target, findings, context, sessions=args.sessions)
     (work / "findings.json").write_text(json.dumps([report.summary(f) for f in findings], indent=1))
     failed = [f for f in findings if not f.holds]
     print(f"{len(findings) - len(failed)} of {len(findings)} hold; report {target}; bags and logs in {work}")

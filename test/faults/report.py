@@ -165,18 +165,35 @@ def _table(rows: list[dict], before: dict[str, dict] | None = None) -> list[str]
     return lines
 
 
-def write(target: pathlib.Path, findings, context: dict) -> None:
-    """Save this run's findings and figures next to ``target``, then rewrite ``target``."""
+def kept_rows(rows: list[dict], sessions) -> list[dict]:
+    """The rows of ``faults.json`` a run of ``sessions`` keeps: those of the sessions it does not run. A
+    row without a session is from before rows had one, so of a session other than ``delayed``."""
+    ran = set(sessions)
+    if ran - {"delayed"}:
+        return [row for row in rows if row["numbers"].get("session") not in (*ran, None)]
+    return [row for row in rows if row["numbers"].get("session") not in ran]
+
+
+def write(target: pathlib.Path, findings, context: dict, sessions=None) -> None:
+    """Save this run's findings and figures next to ``target``, then rewrite ``target``. A run of some
+    ``sessions`` only keeps the rows of the others from the ``faults.json`` there (a row without a session
+    is from before rows had one: of a session other than ``delayed``), and its figures, which it leaves."""
     docs = target.parent
     docs.mkdir(parents=True, exist_ok=True)
-    figures = {
-        "faults_partitions.png": figure_partitions(findings, docs / "faults_partitions.png"),
-        "faults_loss.png": figure_loss(findings, docs / "faults_loss.png"),
-        "faults_delay.png": figure_delay(findings, docs / "faults_delay.png"),
-    }
+    previous = json.loads((docs / "faults.json").read_text()) if (docs / "faults.json").exists() else None
+    kept = [] if previous is None or sessions is None else kept_rows(previous["findings"], sessions)
+    if kept:
+        figures = dict.fromkeys(previous.get("figures", []), True)
+        context = {**context, "kept": {"rows": len(kept), "date": previous["context"].get("date")}}
+    else:
+        figures = {
+            "faults_partitions.png": figure_partitions(findings, docs / "faults_partitions.png"),
+            "faults_loss.png": figure_loss(findings, docs / "faults_loss.png"),
+            "faults_delay.png": figure_delay(findings, docs / "faults_delay.png"),
+        }
     data = {
         "context": context,
-        "findings": [summary(f) for f in findings],
+        "findings": kept + [summary(f) for f in findings],
         "figures": [k for k, v in figures.items() if v],
     }
     (docs / "faults.json").write_text(json.dumps(data, indent=1, default=float))
@@ -202,6 +219,11 @@ def render(docs: pathlib.Path) -> None:
         run=(
             f"{context.get('date')}: {len(faults['findings'])} faults in {context.get('elapsed', 0) / 60:.1f} min, "
             f"load average {', '.join(f'{v:.1f}' for v in context.get('load', []))} (2 cores, shared with other work)"
+            + (
+                f"; {context['kept']['rows']} of them kept from the run of {context['kept']['date']}"
+                if "kept" in context
+                else ""
+            )
         )
         if faults
         else "",

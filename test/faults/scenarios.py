@@ -133,7 +133,7 @@ def analyse_partition(
     newer = np.array(sorted(int(r[2]) for r in obs["status"] if int(r[5]) > held), dtype=np.int64)
     window = 2 * m.CYCLE * 1e9
     owned = np.searchsorted(newer, times + window, side="right") > np.searchsorted(newer, times - window)
-    late = go & (times >= last + m.STOP_BOUND * 1e9) & ~owned
+    late = go & (times >= last + m.STOP_BOUND * 1e9) & (times < first_fresh + window) & ~owned
     stale = [st for st in m.statuses(m.window(obs["status"], last, first_fresh)) if st[1] == m.COMMAND_STALE]
     reason = stale[0][2] if stale else "(none)"
     first_fresh_by = {
@@ -144,6 +144,7 @@ def analyse_partition(
         "stop_latency": stop_latency,
         "stopped": stopped,
         "late_moving": int(late.sum()),
+        "late_after": [round((int(t) - last) * m.NS, 3) for t in times[late]],  # s after the bound's start
         "resume_latency": (moved_again - t_heal) * m.NS,
         "fresh_after_heal": {k: (v - t_heal) * m.NS if v else math.inf for k, v in first_fresh_by.items()},
         "stale_reason": reason,

@@ -84,7 +84,7 @@ def knot_period(delay: float, jitter: float) -> float:
     its arrival at a rate of at least ``1 - 2 * delay * jitter / T``, here at least 1/2 (T at least
     ``4 * delay * jitter``, and :data:`MIN_KNOT_PERIOD`): a later packet is released later.
 
-    >>> knot_period(3.5, 0.1), knot_period(0.3, 0.1)
+    >>> round(knot_period(3.5, 0.1), 9), knot_period(0.3, 0.1)
     (1.4, 1.0)
     """
     return max(MIN_KNOT_PERIOD, 4.0 * delay * jitter)

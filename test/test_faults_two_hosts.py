@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -23,10 +24,9 @@ from faults.hosts import TwoHosts, creator, namespaces, ours  # noqa: E402
 from faults.suite import TwoHostSuite, probes, recorders, robot_nodes, start_sequences  # noqa: E402
 from ff_teleop.link import LinkDirection  # noqa: E402
 
-# The delayed link of the short version: a geostationary relay's one-way delays, uplink and downlink
-# apart, jittered and lossy as `make faults`' delayed session; ff_teleop expects the uplink's largest delay.
-UPLINK, DOWNLINK = LinkDirection(0.3, 0.1, 0.01), LinkDirection(0.25, 0.1, 0.01)
-EXPECTED = UPLINK.delay * (1 + UPLINK.jitter)
+# The delayed link of the short version: ETS-VII's one-way delay up, a geostationary relay's down,
+# jittered and lossy as `make faults`' delayed session.
+LONG_UPLINK, DOWNLINK = LinkDirection(3.5, 0.1, 0.01), LinkDirection(0.25, 0.1, 0.01)
 
 
 @pytest.fixture(scope="module")
@@ -124,44 +124,18 @@ def test_an_interrupted_run_leaves_nothing_behind():
         assert not [n for n in ours(namespaces()) if creator(n) == process.pid]
 
 
-@pytest.fixture(scope="module")
-def delayed_hosts(tmp_path_factory):
-    """ff_sim, ff_teleop (expected_link_delay EXPECTED) and the probes; the link delayed by the tests."""
-    work = tmp_path_factory.mktemp("faults_delayed")
-    nodes = robot_nodes(("-p", f"expected_link_delay:={EXPECTED:.6g}"))
-    with TwoHostSuite(work, [*nodes, *probes()]) as suite:
-        suite["probe_robot"].wait_for_observation("status", 10, timeout=60.0)
-        yield suite
-    assert suite.hosts.leftovers() == []
-
-
-def test_over_the_delayed_link_a_twist_moves_the_arm_after_the_delay(delayed_hosts):
-    """Through the NFQUEUE holders (0.3 s up, 0.25 s down, 10 % jitter, 1 % loss), a twist stamped on the
-    operator host takes effect at its stamp + expected_link_delay and not before; the command in effect is
-    fresh; the link itself was a FIFO that lost only what its loss drew, its delays within their spread
-    (measured by datagrams, not by the holders)."""
-    with sc.DelayedLink(delayed_hosts, UPLINK, DOWNLINK) as link:
-        (finding,) = sc.delayed_twist(delayed_hosts, link, seconds=2.0)
-    values = finding.values
-    assert EXPECTED - m.CYCLE <= values["effect"] <= EXPECTED + m.INCOMING_COMMAND_TIMEOUT, finding.measured
-    assert not values["early"], finding.measured
-    assert values["ages"].max() <= EXPECTED + m.INCOMING_COMMAND_TIMEOUT, finding.measured
-    # The arrival rule (0.1 s between twists) still halts a starved station's gaps: as at 20 % loss.
-    assert values["stale_fraction"] < 0.05, finding.measured
+def test_the_delayed_link_is_a_fifo_that_loses_only_its_loss(tmp_path):
+    """The packet-level link of issue 20 alone (no DDS): 3.5 s ± 10 % up and 0.25 s ± 10 % down, 1 % loss
+    each, measured by numbered datagrams, not by the holders: none reordered or duplicated, each delay
+    within its direction's spread, and nothing lost but what the holders dropped, about as often as set.
+    (Flying ff_teleop over it is `make faults`' delayed session: over a minute of processes starting.)"""
+    with TwoHostSuite(tmp_path, []) as suite, sc.DelayedLink(suite, LONG_UPLINK, DOWNLINK) as link:
+        time.sleep(2.0)  # the datagrams' traffic (the fault's duration, not a wait for an effect)
     assert sc.link_honest(link), sc.link_report(link)
-    # Stamp to arrival: the holder's delay, within its spread, plus the hosts' share (as link_honest's).
-    latency = values["latency"]
-    assert UPLINK.delay * (1 - UPLINK.jitter) <= latency.min() and latency.max() <= EXPECTED + 0.02, latency
-
-
-def test_a_partition_on_the_delayed_link_stops_a_jogging_arm_within_its_bound(delayed_hosts):
-    with sc.DelayedLink(delayed_hosts, UPLINK, DOWNLINK, seed=2):
-        (finding,) = sc.partition_while_commanding(
-            delayed_hosts, EXPECTED + 1.0, EXPECTED, "the delayed link"
-        )
-    values = finding.values
-    assert values["stopped"] and values["stop_latency"] <= m.STOP_BOUND, finding.measured
-    assert values["late_moving"] == 0, finding.measured
+    for name in ("uplink", "downlink"):
+        measured = link.measured[name]
+        assert measured["datagrams"]["lost"] <= measured["holder"]["dropped"], sc.link_report(link)
+    assert suite.hosts.leftovers() == []
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -21,6 +22,11 @@ from faults import measure as m  # noqa: E402
 from faults import scenarios as sc  # noqa: E402
 from faults.hosts import TwoHosts, creator, namespaces, ours  # noqa: E402
 from faults.suite import TwoHostSuite, probes, recorders, robot_nodes, start_sequences  # noqa: E402
+from ff_teleop.link import LinkDirection  # noqa: E402
+
+# The delayed link of the short version: ETS-VII's one-way delay up, a geostationary relay's down,
+# jittered and lossy as `make faults`' delayed session.
+LONG_UPLINK, DOWNLINK = LinkDirection(3.5, 0.1, 0.01), LinkDirection(0.25, 0.1, 0.01)
 
 
 @pytest.fixture(scope="module")
@@ -115,6 +121,20 @@ def test_an_interrupted_run_leaves_nothing_behind():
             with TwoHosts():
                 pass
         assert not [n for n in ours(namespaces()) if creator(n) == process.pid]
+
+
+def test_the_delayed_link_is_a_fifo_that_loses_only_its_loss(tmp_path):
+    """The packet-level link of issue 20 alone (no DDS): 3.5 s ± 10 % up and 0.25 s ± 10 % down, 1 % loss
+    each, measured by numbered datagrams, not by the holders: none reordered or duplicated, each delay
+    within its direction's spread, and nothing lost but what the holders dropped, about as often as set.
+    (Flying ff_teleop over it is `make faults`' delayed session: over a minute of processes starting.)"""
+    with TwoHostSuite(tmp_path, []) as suite, sc.DelayedLink(suite, LONG_UPLINK, DOWNLINK) as link:
+        time.sleep(2.0)  # the datagrams' traffic (the fault's duration, not a wait for an effect)
+    assert sc.link_honest(link), sc.link_report(link)
+    for name in ("uplink", "downlink"):
+        measured = link.measured[name]
+        assert measured["datagrams"]["lost"] <= measured["holder"]["dropped"], sc.link_report(link)
+    assert suite.hosts.leftovers() == []
 
 
 @pytest.fixture(scope="module")

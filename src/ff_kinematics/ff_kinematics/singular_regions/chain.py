@@ -508,7 +508,8 @@ class _StratifiedChain:
                 vanishing = result.coefficients[0]
             return np.concatenate([equations, vanishing])
 
-        from scipy.optimize import least_squares  # here: ~0.13 s CPU that every node process would pay at start
+        # Imported here: scipy.optimize costs ~0.13 s of CPU that every node process would pay at start.
+        from scipy.optimize import least_squares
 
         solution = least_squares(
             residual, start, bounds=(lower, upper), xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=60

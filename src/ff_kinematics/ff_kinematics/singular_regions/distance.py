@@ -90,7 +90,8 @@ class Segments:
             for points in polylines
         ]
         self.ends = np.concatenate(pieces) if pieces else np.zeros((0, 2, 3))
-        from scipy.spatial import cKDTree  # here: ~0.2 s CPU that every node process would pay at start
+        # Imported here: scipy.spatial costs ~0.2 s of CPU that every node process would pay at start.
+        from scipy.spatial import cKDTree
 
         self.tree = cKDTree((self.ends[:, 0] + self.ends[:, 1]) / 2) if len(self.ends) else None
         self.half_length = float(np.linalg.norm(np.diff(self.ends, axis=1), axis=2).max(initial=0.0) / 2)

@@ -210,11 +210,12 @@ def full_singularities(
         u = z[n_arm:]
         return np.concatenate([jacobian(z[:n_arm]).T @ u, [u @ u - 1.0]])
 
+    # Imported here: scipy.optimize costs ~0.13 s of CPU that every node process would pay at start.
+    from scipy.optimize import least_squares
+
     singular, on_regions, angular, distances = 0, 0, 0, []
     for q in random_configurations(robot, starts, rng):
         left = np.linalg.svd(jacobian(q[:n_arm]))[0][:, -1]
-        from scipy.optimize import least_squares  # here: ~0.13 s CPU that every node process would pay at start
-
         solution = least_squares(
             residual,
             np.concatenate([q[:n_arm], left]),

@@ -197,16 +197,24 @@ def test_after_the_capture_both_nodes_use_the_grasped_system(sim):
     # counts is the newest one computed from a state, i.e. with a manipulability.
     fake.settle(
         "J* and ff_teleop's manipulability of the grasped system",
-        lambda: np.allclose(msg_to_jacobian(fake.jacobians[-1]), grasped, atol=1e-9)
-        and computed_manipulability(fake.statuses) == pytest.approx(ff_kinematics.manipulability(grasped), rel=1e-9),
+        lambda: (
+            np.allclose(msg_to_jacobian(fake.jacobians[-1]), grasped, atol=1e-9)
+            and computed_manipulability(fake.statuses)
+            == pytest.approx(ff_kinematics.manipulability(grasped), rel=1e-9)
+        ),
     )
     assert fake.statuses[-1].mode == TeleopStatus.MODE_JOG
-    assert computed_manipulability(fake.statuses) != pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-3)
+    assert computed_manipulability(fake.statuses) != pytest.approx(
+        ff_kinematics.manipulability(chaser), rel=1e-3
+    )
     fake.capture = (CaptureStatus.RELEASED, False)  # the latch opened: the chaser alone again
     fake.settle(
         "J* and ff_teleop's manipulability of the chaser",
-        lambda: np.allclose(msg_to_jacobian(fake.jacobians[-1]), chaser, atol=1e-12)
-        and computed_manipulability(fake.statuses) == pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-9),
+        lambda: (
+            np.allclose(msg_to_jacobian(fake.jacobians[-1]), chaser, atol=1e-12)
+            and computed_manipulability(fake.statuses)
+            == pytest.approx(ff_kinematics.manipulability(chaser), rel=1e-9)
+        ),
     )
 
 

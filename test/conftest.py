@@ -7,6 +7,8 @@ test runs on one machine (or a test run beside `make demo`) never exchange messa
 import os
 import random
 
+import pytest
+
 if "ROS_DOMAIN_ID" not in os.environ:
     os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 200))
 # pytest-xdist's workers (gw0, gw1, ...) inherit the run's domain: each takes its own, 101 apart, within
@@ -52,8 +54,19 @@ TIMING_FILES = {
 
 
 def pytest_collection_modifyitems(config, items):
-    import pytest
-
     for item in items:
         if item.path.name in TIMING_FILES:
             item.add_marker(pytest.mark.timing)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def no_process_left():
+    """After each module: a node process its fixtures left running (a teardown that raised before it
+    stopped them) is stopped, and named, so that it never drives the next module's arm in this domain."""
+    yield
+    from ros_helpers import NodeProcess
+
+    if left := NodeProcess.stop_leftovers():
+        import warnings
+
+        warnings.warn(f"stopped node processes this module left running: {left}", stacklevel=1)

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import ClassVar
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
@@ -27,7 +28,12 @@ def executable(package: str, name: str) -> str:
 class NodeProcess:
     """A node (or any command) in its own process, its merged output collected line by line."""
 
+    # Every one started, so that a test module whose fixture did not stop one (its teardown failed first)
+    # leaves nothing running into the next module's DDS domain: conftest's ``no_process_left`` stops them.
+    started: ClassVar[list["NodeProcess"]] = []
+
     def __init__(self, command: list[str], env: dict | None = None):
+        NodeProcess.started.append(self)
         self.lines: list[str] = []
         self._changed = threading.Condition()
         self._ended = False
@@ -93,6 +99,15 @@ class NodeProcess:
                 self.process.wait()
         self._reader.join(timeout)
         return self.process.returncode
+
+    @classmethod
+    def stop_leftovers(cls) -> list[str]:
+        """Stop every process still running (SIGKILL after 10 s of SIGINT); their commands."""
+        left = [process for process in cls.started if process.process.poll() is None]
+        cls.started = []
+        for process in left:
+            process.stop()
+        return [" ".join(process.process.args[:2]) for process in left]
 
 
 @contextlib.contextmanager

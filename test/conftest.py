@@ -48,6 +48,7 @@ TIMING_FILES = {
     "test_teleop_link_delay.py",
     "test_teleop_predictor_node.py",
     "test_hostile_planner.py",  # planner_node answers, cancels and stops within bounds
+    "test_stabilise_nodes.py",  # MuJoCo plants near real time: the wheels slew on the plant's clock
 }
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import ff_kinematics
 from ff_kinematics import FreeFloatingRobot, TargetSatellite
 from ff_teleop import Controller, ControllerConfig, Mode, Resolver, Status
 
@@ -362,3 +363,46 @@ def test_a_command_from_a_clock_ahead_does_not_block_the_next_ones():
     assert moving.status is Status.NO_WARNING and np.abs(moving.joint_rates).max() > 0
     c.update_command(TWIST, "world", 0.02, sent=0.0)
     assert "zero stamp" in c.step(0.02).detail
+
+
+def test_stabilise_only_with_the_target_grasped_and_the_measured_motion():
+    """Stabilise mode: refused until a target is held; then each step slews the measured arm rates toward
+    rest by ARM_ACCELERATION * dt (from the rates measured, not the law's output), halts without the
+    measured motion (saying which), and ends with the grasp (back to jog)."""
+    from ff_kinematics.grasp import grasped_at
+    from ff_teleop.stabilise import ARM_ACCELERATION
+
+    c = controller()
+    c.update_joint_positions(Q, 0.0)
+    c.update_base_pose(BASE, 0.0)
+    c.update_target(TARGET, TARGET_TWIST)
+    with pytest.raises(ValueError, match="no target grasped"):
+        c.set_mode(Mode.STABILISE)
+    assert c.mode is Mode.JOG
+    c.hold_target(grasped_at(ROBOT, SATELLITE, Q, BASE, TARGET))
+    c.set_mode(Mode.STABILISE)
+    assert c.step(0.0).status is Status.COMMAND_STALE  # no velocities in the joint state
+    rates = np.full(7, 0.05)
+    c.update_joint_positions(Q, 0.01, rates=rates)
+    result = c.step(0.01)
+    assert result.status is Status.COMMAND_STALE and "base_twist missing" in result.detail
+    c.update_base_twist(c.robot.base_twist(Q, BASE, rates), 0.02)
+    c.update_joint_positions(Q, 0.02, rates=rates)
+    result = c.step(0.03)  # 0.02 s after the last step
+    assert result.status is Status.NO_WARNING and result.detail.startswith("stabilising"), result.text
+    np.testing.assert_allclose(result.joint_rates, rates - ARM_ACCELERATION * 0.02, atol=1e-12)
+    assert c.stabilisation is not None and c.stabilisation.wheel_speed_ratio == 0.0  # no wheels
+    # once per measured state: stepped again on it, the last command holds (it slews from the measurement)
+    np.testing.assert_array_equal(c.step(0.035).joint_rates, result.joint_rates)
+    assert result.manipulability == pytest.approx(
+        ff_kinematics.manipulability(c.robot.generalized_jacobian(Q, BASE)), rel=1e-12
+    )
+    c.update_joint_positions(Q, 0.2, rates=rates)
+    c.update_base_pose(BASE, 0.2)
+    result = c.step(0.2)  # the base twist 0.18 s old: halted
+    assert result.status is Status.COMMAND_STALE and not np.any(result.joint_rates), result.text
+    assert "base_twist stale (0.180 s)" in result.detail
+    c.release_target()
+    assert c.mode is Mode.JOG and c.robot is ROBOT
+    c.step(0.2)
+    assert c.stabilisation is None

@@ -2,9 +2,11 @@
 and of the tracking error at the closing (docs/capture.md).
 
 Each run is :func:`ff_bringup.capture.run`; the two starts' runs are written with their bags (``bag_root``),
-the sweep's runs (from the planned start, a standoff of 2 s of closing, 1 s after the latch) without. The runs go to
-a pool of ``workers`` processes. Writes the JSON (``runs``: one summary per start, the fields of `ff
-capture --json`; ``sweep``: one row per swept run), the PNG of the two runs against time (contact force,
+the sweep's runs (from the planned start, a standoff of 2 s of closing, 1 s after the latch) and the stabilise
+runs (the planned start, ff_teleop's stabilise law after the latch, tecsas and tecsas_rw: `ff capture
+--stabilise`) without. The runs go to a pool of ``workers`` processes. Writes the JSON (``runs``: one summary
+per start, the fields of `ff capture --json`; ``sweep``: one row per swept run; ``stabilise``: one summary per
+chaser, with its ``robot``), the PNG of the two runs against time (contact force,
 relative speed at the grasp point, base rate), a second PNG of the sweep (``<png>_sweep.png``), and the
 measured section of the Markdown page (between its markers; the rest of the page is prose).
 
@@ -29,6 +31,9 @@ CLOSING_SPEEDS = (0.005, 0.01, 0.02, 0.05)  # m/s, the sweep's closing speeds (a
 LATERAL_ERRORS = (0.0, 0.004, 0.008, 0.012)  # m, the sweep's tracking errors at the closing (at 1 cm/s)
 SWEEP = dict(after=1.0, settle=0.5)  # the sweep's shorter runs
 SWEEP_CLOSING_TIME = 2.0  # s: the standoff is the closing speed's 2 s (2 cm at least), so the arm reaches it
+STABILISE_AFTER = {"tecsas": 5.0, "tecsas_rw": 40.0}
+"""s after the latch of the stabilise runs: tecsas settles as the arm stops (2 s); tecsas_rw's wheels, at their
+0.2 N m, take some 31 s to absorb the 4 deg/s target's momentum (docs/capture.md)."""
 BEGIN, END = "<!-- capture:measured -->", "<!-- /capture:measured -->"
 
 
@@ -139,7 +144,12 @@ def plot_sweep(rows: list[dict], path: pathlib.Path) -> None:
 
 
 def measured_section(
-    runs: list[dict], rows: list[dict], reasons: dict[str, str], impacts: str, seconds: float
+    runs: list[dict],
+    rows: list[dict],
+    reasons: dict[str, str],
+    impacts: str,
+    seconds: float,
+    stabilised: list[dict],
 ) -> str:
     lines = [
         f"Measured by `make capture` ({datetime.date.today().isoformat()}, {seconds:.0f} s wall): the two "
@@ -207,6 +217,44 @@ def measured_section(
             f"{r['first_impact_impulse_ns']:.2f} | "
             f"{r['duration_s']:.3f} |"
         )
+    return "\n".join([*lines, "", stabilise_section(stabilised)])
+
+
+def stabilise_section(stabilised: list[dict]) -> str:
+    """The stabilise runs' table: what the grasped system settles to, against momentum conservation (I^-1 h
+    from MuJoCo's state), and with wheels their speeds against their limits."""
+    lines = [
+        "The stabilise runs (planned start, the same approach, ff_teleop's stabilise law from the latch on):",
+        "",
+        "| robot | latched at (s) | run after the latch (s) | base rate at the end (deg/s) | I^-1 h (deg/s) | "
+        "gap (deg/s) | bus at rest after the latch (s) | wheels at the end (rad/s) | of their limit (rad/s) | "
+        "needed / limit | bus rate the wheels leave (deg/s) | angular momentum before → after (N m s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for run in stabilised:
+        after, momentum = run["after"], run["momentum"]
+        rest, wheels = after["bus_rest_time_s"], after.get("wheel_speed_rad_s")
+        before, end = (float(np.linalg.norm(momentum[f"angular_{k}"])) for k in ("before", "after"))
+        wheel_cells = ["—"] * 4
+        if wheels is not None:
+            wheel_cells = [
+                ", ".join(f"{w:.1f}" for w in wheels),
+                f"{after['wheel_speed_limit_rad_s'][0]:g}",
+                f"{after['wheel_speed_ratio']:.3f}",
+                f"{after['bus_rate_left_deg_s']:.1e}",
+            ]
+        cells = [
+            run["robot"],
+            f"{run['capture_time_s']:.2f}",
+            f"{STABILISE_AFTER[run['robot']]:g}",
+            f"{after['base_rate_deg_s']:.2g}",
+            f"{after['rigid_rate_deg_s']:.4f}",
+            f"{after['rate_gap_deg_s']:.1e}",
+            "never" if rest is None else f"{rest:.1f}",
+            *wheel_cells,
+            f"{before:.5f} → {end:.5f}",
+        ]
+        lines.append(f"| {' | '.join(cells)} |")
     return "\n".join(lines)
 
 
@@ -240,12 +288,19 @@ def main(argv: list[str] | None = None) -> int:
             )
             for name, start in starts.items()
         }
+        stabilise_runs = {
+            robot: pool.submit(
+                one_run, capture.Scenario(robot=robot, stabilise=True, after=after), planned, None
+            )
+            for robot, after in STABILISE_AFTER.items()
+        }
         sweep_runs = [pool.submit(one_run, scenario, planned, None) for scenario in sweep]
         results = {name: future.result() for name, future in main_runs.items()}
         rows = [sweep_row(s, *f.result()) for s, f in zip(sweep, sweep_runs, strict=True)]
+        stabilised = [{"robot": robot, **f.result()[0]} for robot, f in stabilise_runs.items()]
     seconds = (datetime.datetime.now() - began).total_seconds()
     runs = [summary for summary, _ in results.values()]
-    args.json.write_text(json.dumps({"runs": runs, "sweep": rows}, indent=1) + "\n")
+    args.json.write_text(json.dumps({"runs": runs, "sweep": rows, "stabilise": stabilised}, indent=1) + "\n")
     plot_runs({name: curves for name, (_, curves) in results.items()}, args.png)
     plot_sweep(rows, args.png.with_name(args.png.stem + "_sweep.png"))
     reasons = {name: curves["reason"] for name, (_, curves) in results.items()}
@@ -253,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
     head, rest = text.split(BEGIN, 1)
     tail = rest.split(END, 1)[1]
     args.markdown.write_text(
-        f"{head}{BEGIN}\n{measured_section(runs, rows, reasons, impacts, seconds)}\n{END}{tail}"
+        f"{head}{BEGIN}\n{measured_section(runs, rows, reasons, impacts, seconds, stabilised)}\n{END}{tail}"
     )
     print(json.dumps(runs, indent=1))
     print(f"capture_study: {seconds:.0f} s", file=sys.stderr)

@@ -11,12 +11,13 @@ uint8 PAUSED = 8
 
 uint8 MODE_JOG = 0
 uint8 MODE_TRACK = 1
+uint8 MODE_STABILISE = 2
 
 std_msgs/Header header
 uint8 code                         # the most severe condition of this cycle (constants above)
 uint32 flags                       # bit (1 << code) set for every condition that applied
 string text                        # human-readable: every condition, with numbers
-uint8 mode                         # MODE_JOG or MODE_TRACK
+uint8 mode                         # MODE_JOG, MODE_TRACK or MODE_STABILISE (only with the target grasped)
 float64 manipulability             # eq. (5) of J* at the current configuration
 float64 min_distance               # m, between chaser and target bodies (inf: no target pose yet)
 float64 scale                      # uniform factor applied to the joint rates for their limit (1: none)
@@ -25,3 +26,5 @@ float64 orientation_error          # rad, tracking orientation error angle (trac
 float64 singular_region_distance   # m, from the n-th joint axis point to the nearest singular region (NaN: regions or joint state not received yet; inf: no region)
 string[] locked_joints             # joints held at their position margin this cycle
 builtin_interfaces/Time command_stamp  # header stamp of the operator command this cycle used (receive time if unstamped; 0: none)
+float64 wheel_speed_ratio          # stabilise mode: the largest |wheel rate that holds the bus at rest| over its limit (> 1: the wheels cannot hold it; 0: no wheels); NaN in other modes
+float64[3] bus_rate_left           # rad/s, world axes, stabilise mode: the bus rate left once the arm is at rest and the wheels at their (clipped) rates at rest (no wheels: the grasped system's common rate); NaN in other modes

@@ -25,7 +25,12 @@ status by one safety precedence, most severe first:
 5. otherwise the resolver's rates: jog mode resolves the operator's twist (world or end-effector axes);
    tracking mode runs :meth:`Controller.tracking_step`, the closed loop (13) on a frame fixed to the
    target (the end-effector's pose relative to the target when tracking began, moved by the operator).
-   A halt (2. or 3.) keeps that frame: the arm returns to it when the halt ends.
+   A halt (2. or 3.) keeps that frame: the arm returns to it when the halt ends;
+6. stabilise mode (only with the target grasped, :meth:`Controller.hold_target`) needs no operator (4. does
+   not apply; the twist is not used): each cycle runs :func:`ff_teleop.stabilise.stabilise` on the grasped
+   system with the measured joint rates and base twist (missing or older than ``state_timeout`` → zero
+   rates, ``COMMAND_STALE``, saying which), its rates within the resolver's limits; the law's outcome is
+   :attr:`Controller.stabilisation`.
 
 :meth:`Controller.tracking_step` is also ff_planner's cost step (with the operator's twist at zero), so
 the planner predicts what the node does by construction. A :class:`Controller` is stateful (the
@@ -58,10 +63,12 @@ from typing import NamedTuple
 import numpy as np
 
 from ff_kinematics.conventions import as_pose, as_vector, brief, pose_to_se3
+from ff_kinematics.objectives import manipulability
 from ff_kinematics.parameters import check_fields, parameter
 from ff_kinematics.robot import FreeFloatingRobot
 from ff_teleop.command_age import CommandAge, due_at, staleness, went_stale_at
 from ff_teleop.resolver import Resolution, Resolver, Status
+from ff_teleop.stabilise import Stabilisation, stabilise
 from ff_teleop.tracking import (
     ZERO_TWIST,
     RelativeReference,
@@ -79,9 +86,13 @@ class Mode(enum.IntEnum):
     """The twist is the end-effector's, in world or end-effector axes."""
     TRACK = 1
     """The twist is relative to the target's docking frame; (13) keeps the end-effector on that frame."""
+    STABILISE = 2
+    """The target grasped: the stabilise law brings the grasped system's relative motion (and with reaction
+    wheels the bus) to rest; the twist is not used."""
 
 
 MODES = {"jog": Mode.JOG, "track": Mode.TRACK}
+"""The modes a controller may start in (stabilise needs a grasped target: none at start)."""
 NO_CORRECTION = "no operator correction, the tool held on the target's frame"
 """How a tracking status's detail starts while no fresh command corrects the reference (not a warning)."""
 COMMAND_FRAMES = ("world", "ee")
@@ -206,13 +217,19 @@ class Controller:
         self.desired_pose: np.ndarray | None = None
         """The desired end-effector pose (world) of the last tracking step; None when the last step was
         not one (jog mode, a halt)."""
+        self.stabilisation: Stabilisation | None = None
+        """The stabilise law's outcome in the last step (None when the last step did not run it)."""
         self.last_rates = np.zeros(self.robot.n)
         self._chaser_resolver: Resolver | None = None
         """The chaser's resolver while a target is held (:meth:`hold_target`); None: none is."""
         self._last_step: float | None = None
         self._q = self._base_pose = self._target_pose = self._target_twist = None
         self._q_stamp = self._target_stamp = None
-        self._q_time = self._base_time = -math.inf
+        self._q_time = self._base_time = self._base_twist_time = -math.inf
+        self._joint_rates = self._base_twist = None  # measured (stabilise mode); None: not received
+        self._law: Stabilisation | None = None  # the law's last step, on the state measured at _law_at
+        self._law_at = self._law_stamp = None
+        self._base_twist_problem = ""
         self._state_problem = {"joint_states": "", "base_pose": ""}
         # Per message: a valid target twist must not clear the problem of an invalid target pose.
         self._target_problems = {"target_pose": "", "target_twist": ""}
@@ -230,13 +247,16 @@ class Controller:
         self._ramp_end: float | None = None  # while the rates ramp down: when they reach zero
 
     # ------------------------------------------------------------------------------------- inputs
-    def update_joint_positions(self, q, now: float, stamp: float | None = None) -> None:
+    def update_joint_positions(self, q, now: float, stamp: float | None = None, rates=None) -> None:
         """Joint positions (rad, ``robot.joint_names`` order) received at ``now``; ``stamp``: when the plant
-        measured them (its clock, as the target pose's ``stamp``), which tracking aligns the target to."""
-        self._q = None
+        measured them (its clock, as the target pose's ``stamp``), which tracking aligns the target to;
+        ``rates``: the measured joint rates (rad/s, the stabilise law's; None: not measured)."""
+        self._q = self._joint_rates = None
         self._q_stamp = stamp
         try:
             self._q = as_vector("joint positions", q, self.robot.n)
+            if rates is not None:
+                self._joint_rates = as_vector("joint rates", rates, self.robot.n)
             self._state_problem["joint_states"] = ""
         except ValueError as error:
             self._state_problem["joint_states"] = f"joint_states invalid: {error}"
@@ -253,6 +273,18 @@ class Controller:
             self._state_problem["base_pose"] = f"base_pose invalid: {error}"
             raise
         self._base_time = now
+
+    def update_base_twist(self, twist, now: float) -> None:
+        """The base's measured twist (its origin's velocity and angular velocity, world axes, as
+        :meth:`FreeFloatingRobot.base_twist`), received at ``now``: the stabilise law's (the momentum)."""
+        self._base_twist = None
+        try:
+            self._base_twist = as_vector("base_twist", twist, 6)
+            self._base_twist_problem = ""
+        except ValueError as error:
+            self._base_twist_problem = f"base_twist invalid: {error}"
+            raise
+        self._base_twist_time = now
 
     def update_target(self, pose=None, twist=None, stamp: float | None = None) -> None:
         """Target pose (world) and/or twist (its origin's velocity and angular velocity, world axes);
@@ -363,13 +395,19 @@ class Controller:
         self._waiting.clear()
 
     def set_mode(self, mode: Mode) -> None:
-        """Switch jog/track; tracking needs a target pose and twist. The reference restarts on the
-        end-effector at the next tracking step."""
+        """Switch jog/track/stabilise; tracking needs a target pose and twist, stabilising a grasped target
+        (:meth:`hold_target`). The reference restarts on the end-effector at the next tracking step."""
         mode = Mode(mode)
         if mode is Mode.TRACK and (self._target_pose is None or self._target_twist is None):
             raise ValueError("no target_pose / target_twist received: cannot track")
+        if mode is Mode.STABILISE and not self.holding_target:
+            raise ValueError(
+                "no target grasped: stabilise brings the grasped system to rest, it needs ff_sim's capture "
+                "status captured"
+            )
         self.mode = mode
         self.reference_valid = False
+        self._law = None
 
     def hold_target(self, grasped: FreeFloatingRobot) -> None:
         """After the capture (paper section 3): resolve for the grasped system (``ff_kinematics.grasp``: the
@@ -382,10 +420,13 @@ class Controller:
         self.set_mode(Mode.JOG)
 
     def release_target(self) -> None:
-        """The latch opened: back to the chaser alone (no-op when no target is held)."""
+        """The latch opened: back to the chaser alone (no-op when no target is held), stabilise mode to jog
+        (there is no grasped system left to bring to rest)."""
         if self._chaser_resolver is not None:
             self.resolver, self._chaser_resolver = self._chaser_resolver, None
             self.robot = self.resolver.robot
+            if self.mode is Mode.STABILISE:
+                self.set_mode(Mode.JOG)
 
     @property
     def holding_target(self) -> bool:
@@ -445,7 +486,7 @@ class Controller:
     def step(self, now: float) -> Resolution:
         """The joint rates and status due at ``now`` (s, the inputs' clock), by the safety precedence."""
         self._ramp_end = None
-        self.desired_pose = None
+        self.desired_pose = self.stabilisation = None
         self._take_due(now)
         elapsed = 0.0 if self._last_step is None else now - self._last_step
         result = self._cycle(now, min(max(elapsed, 0.0), self.config.max_reference_step))
@@ -462,6 +503,8 @@ class Controller:
             return self._halted(resolver.at_rest(Status.COMMAND_STALE, problem))
         if self.command_problem:
             return self._halted(resolver.invalid(self.command_problem))
+        if self.mode is Mode.STABILISE:
+            return self._stabilising(now, dt)
         config = self.config
         age = staleness(
             now,
@@ -493,6 +536,46 @@ class Controller:
             return self._halted(resolver.at_rest(Status.COMMAND_STALE, self._target_problem))
         return resolver.resolve(q, base_pose, twist, self._target_pose)
 
+    def _stabilising(self, now: float, dt: float) -> Resolution:
+        """One cycle of the stabilise law on the grasped system, from the measured joint rates and base
+        twist; its rates within the resolver's limits (the law's are within the robot's). The law slews
+        from the measured rates, so it steps once per measured state, over the interval between their
+        stamps (the plant's; at most ``max_reference_step``): stepped again on the same state (a twist,
+        the watchdog) over the few ms since the last cycle, it would command the measured rates again and
+        barely slew (measured in the nodes: the wheels at a twentieth of their torque's acceleration);
+        between states its last command holds."""
+        self._stale_since = None
+        resolver, problem = self.resolver, self._motion_problem_at(now)
+        if problem:
+            self._law = None
+            return self._halted(resolver.at_rest(Status.COMMAND_STALE, f"cannot stabilise: {problem}"))
+        q, base_pose = self._q, self._base_pose
+        if self._law is None or self._law_at != self._q_time:  # a new measured state: one step of the law
+            interval = dt
+            if self._q_stamp is not None and self._law is not None and self._law_stamp is not None:
+                interval = min(max(self._q_stamp - self._law_stamp, 0.0), self.config.max_reference_step)
+            self._law = stabilise(self.robot, q, base_pose, self._joint_rates, self._base_twist, interval)
+            self._law_at, self._law_stamp = self._q_time, self._q_stamp
+        law = self.stabilisation = self._law
+        result = resolver.at_rest(Status.NO_WARNING, stabilisation_text(law, self.robot))
+        limits = resolver.rate_limits
+        result.joint_rates = np.clip(law.joint_rates, -limits, limits)
+        result.manipulability = manipulability(self.robot.generalized_jacobian(q, base_pose))
+        result.scale = 1.0
+        return result
+
+    def _motion_problem_at(self, now: float) -> str:
+        """Why the measured joint rates or base twist are unusable at ``now`` (empty: they are usable)."""
+        if self._joint_rates is None:
+            return "joint_states without velocities"
+        if self._base_twist_problem:
+            return self._base_twist_problem
+        if self._base_twist is None:
+            return "base_twist missing"
+        if now - self._base_twist_time > self.config.state_timeout:
+            return f"base_twist stale ({now - self._base_twist_time:.3f} s)"
+        return ""
+
     def target_at_joint_state(self) -> np.ndarray:
         """The target pose when the joint positions were measured: the newest pose carried over the gap
         between their stamps by the target's twist (:func:`~ff_teleop.tracking.pose_after`). The plant
@@ -516,6 +599,8 @@ class Controller:
         config, deadlines = self.config, []
         if self._q is not None and self._base_pose is not None:
             deadlines.append(min(self._q_time, self._base_time) + config.state_timeout)
+        if self.mode is Mode.STABILISE and self._base_twist is not None:
+            deadlines.append(self._base_twist_time + config.state_timeout)
         if self._twist is not None:
             deadlines.append(self._command_time + config.incoming_command_timeout)
             if self._command_sent is not None:
@@ -604,3 +689,21 @@ class Controller:
         if moving:
             self.reference.advance(in_target_axes * result.scale, dt)
         return result
+
+
+def stabilisation_text(law: Stabilisation, robot: FreeFloatingRobot) -> str:
+    """The status detail of a stabilise cycle: the arm's largest rate, and with wheels how much of their
+    speed limit holding the bus at rest takes and the bus rate they leave.
+
+    >>> law = Stabilisation(np.array([0.01, 0.0, 2.0]), np.array([2.0]), 1.25, np.array([0.0, 0.0, 0.001]))
+    >>> robot = type("Robot", (), {"joint_names": ("a", "b", "w"), "wheel_joint_names": ("w",)})
+    >>> stabilisation_text(law, robot)
+    'stabilising: arm at most 0.01 rad/s; wheels at 125% of their speed limit to hold the bus at rest: they cannot, 0.0573 deg/s left'
+    """
+    arm = len(robot.joint_names) - len(robot.wheel_joint_names)
+    text = f"stabilising: arm at most {float(np.abs(law.joint_rates[:arm]).max(initial=0.0)):.3g} rad/s"
+    left = math.degrees(float(np.linalg.norm(law.bus_rate_left)))
+    if not robot.wheel_joint_names:
+        return f"{text}; no attitude control: the grasped system settles to {left:.3g} deg/s"
+    text = f"{text}; wheels at {law.wheel_speed_ratio:.0%} of their speed limit to hold the bus at rest"
+    return f"{text}: they cannot, {left:.3g} deg/s left" if law.wheel_speed_ratio > 1.0 else text

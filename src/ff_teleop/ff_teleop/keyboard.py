@@ -2,8 +2,8 @@
 
 Translation ``w/s`` ±x, ``a/d`` ±y, ``r/f`` ±z; rotation ``i/k`` ±x, ``j/l`` ±y, ``u/o`` ±z — in the
 frame the station commands in (``world`` or ``ee``, toggled with ``e``). ``space`` stops, ``t``
-toggles jog/track, ``p`` toggles pause, ``g`` grasps (ff_teleop's ``~/grasp``), ``h`` prints this help,
-``q`` quits.
+toggles jog/track, ``p`` toggles pause, ``g`` grasps (ff_teleop's ``~/grasp``), ``b`` brings the grasped target to rest
+(stabilise mode, once captured; ``t`` leaves it), ``h`` prints this help, ``q`` quits.
 """
 
 import dataclasses
@@ -20,6 +20,7 @@ ACTIONS = {
     "p": "toggle_pause",
     "e": "toggle_frame",
     "g": "grasp",
+    "b": "stabilise",
     "h": "help",
     "q": "quit",
 }

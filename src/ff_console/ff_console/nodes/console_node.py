@@ -82,6 +82,12 @@ STATUS_NAMES = {
     for name, value in vars(TeleopStatus).items()
     if name.isupper() and not name.startswith("MODE_") and isinstance(value, int)
 }
+MODE_NAMES = {
+    value: name.removeprefix("MODE_").lower()
+    for name, value in vars(TeleopStatus).items()
+    if name.startswith("MODE_") and isinstance(value, int)
+}
+"""ff_teleop's modes by value, as the page names them: jog, track, stabilise."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -554,7 +560,7 @@ class ConsoleNode(Node):
                 "code_name": STATUS_NAMES.get(message.code, str(message.code)),
                 "flags": [name for value, name in STATUS_NAMES.items() if message.flags & (1 << value)],
                 "text": message.text,
-                "mode": "track" if message.mode == TeleopStatus.MODE_TRACK else "jog",
+                "mode": MODE_NAMES.get(message.mode, str(message.mode)),
                 "manipulability": finite(message.manipulability),
                 "min_distance": finite(message.min_distance),
                 "scale": finite(message.scale),

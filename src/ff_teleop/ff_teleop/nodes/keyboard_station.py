@@ -1,8 +1,9 @@
 """keyboard_station: drive ff_teleop from a terminal (keys in ff_teleop.keyboard; ``h`` shows them).
 
 Publishes geometry_msgs/TwistStamped on ``/ff_teleop/twist_cmds`` at ``rate`` Hz: the twist of the
-motion key last pressed while its auto-repeat keeps arriving (``key_timeout``), zero otherwise. Mode,
-pause and grasp keys call ff_teleop's ``~/set_mode``, ``~/pause`` and ``~/grasp`` (its answer printed). Needs a terminal on stdin.
+motion key last pressed while its auto-repeat keeps arriving (``key_timeout``), zero otherwise. Mode (jog/track; stabilise once the target is grasped), pause and grasp keys call ff_teleop's
+``~/set_mode``, ``~/pause`` and ``~/grasp`` (the mode's and the grasp's answers printed). Needs a terminal
+on stdin.
 """
 
 import select
@@ -73,26 +74,39 @@ class KeyboardStation(Node):
             self.frame = "ee" if self.frame == "world" else "world"
             print(f"commanding in {self.frame}", flush=True)
         elif action == "toggle_mode":
-            self.mode = 1 - self.mode
-            self.mode_client.call_async(SetTeleopMode.Request(mode=self.mode))
-            print("mode " + ("track" if self.mode == SetTeleopMode.Request.MODE_TRACK else "jog"), flush=True)
+            track = self.mode != SetTeleopMode.Request.MODE_TRACK
+            self.request_mode(SetTeleopMode.Request.MODE_TRACK if track else SetTeleopMode.Request.MODE_JOG)
+        elif action == "stabilise":
+            self.request_mode(SetTeleopMode.Request.MODE_STABILISE)
         elif action == "toggle_pause":
             self.paused = not self.paused
             self.pause_client.call_async(SetBool.Request(data=self.paused))
             print("paused" if self.paused else "resumed", flush=True)
         elif action == "grasp":
-            self.grasp_client.call_async(Trigger.Request()).add_done_callback(
-                lambda future: print(
-                    future.result().message
-                    if future.result() is not None
-                    else f"grasp: {future.exception()}",
-                    flush=True,
-                )
-            )
+            self.grasp_client.call_async(Trigger.Request()).add_done_callback(print_answer("grasp"))
         elif action == "help":
             print(HELP, flush=True)
         elif action == "quit":
             raise SystemExit(0)
+
+    def request_mode(self, mode: int) -> None:
+        """Ask ff_teleop for ``mode``; its answer (the mode, or why it refused) is printed."""
+        before, self.mode = self.mode, mode
+
+        def answered(future) -> None:
+            print_answer("set_mode")(future)
+            if future.result() is None or not future.result().success:
+                self.mode = before  # refused: ff_teleop stays in the mode it had
+
+        self.mode_client.call_async(SetTeleopMode.Request(mode=mode)).add_done_callback(answered)
+
+
+def print_answer(service: str):
+    """A done callback printing a service's answer (or why there was none)."""
+    return lambda future: print(
+        future.result().message if future.result() is not None else f"{service}: {future.exception()}",
+        flush=True,
+    )
 
 
 def main(args=None) -> None:

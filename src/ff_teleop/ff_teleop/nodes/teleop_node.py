@@ -2,7 +2,8 @@
 
 Subscribes ``~/twist_cmds`` (geometry_msgs/TwistStamped, ``header.frame_id`` ``world`` or ``ee``),
 ``~/twist_cmds_unstamped`` (geometry_msgs/Twist, frame by the ``unstamped_frame`` parameter),
-``joint_states``, ``base_pose``, ``target_pose`` and ``target_twist``. Section 4's singular regions, for
+``joint_states``, ``base_pose``, ``base_twist`` (stabilise mode: with the joint states' velocities, the
+momentum the law brings to rest), ``target_pose`` and ``target_twist``. Section 4's singular regions, for
 the status's distance to them, are read from ``singular_regions_file`` (``ff regions --json``) or
 computed at start by the library in a child process (shared with kinematics_node through the library's
 cache). It publishes ``joint_velocity_commands`` (std_msgs/Float64MultiArray, robot.joint_names order)
@@ -13,7 +14,8 @@ watchdog that applies the timeouts and the stop ramp when nothing arrives). ``~/
 (sensor_msgs/JointState, transient local, once at start: ``velocity`` holds the rate limit enforced on
 each joint, the smaller of ``max_joint_rate`` and the URDF's velocity limit, rad/s) is what a display
 shows joint rates against. Services: ``~/set_mode``
-(ff_msgs/srv/SetTeleopMode: jog or track) and ``~/pause`` (std_srvs/SetBool).
+(ff_msgs/srv/SetTeleopMode: jog, track, or stabilise once the target is grasped) and ``~/pause``
+(std_srvs/SetBool).
 
 The grasp (issue 19): ``~/grasp`` (std_srvs/Trigger) publishes a GRASP on ``tool_command``
 (ff_msgs/ToolCommand, to ff_sim), or refuses with the reason: no capture status heard from ff_sim (a plant
@@ -22,7 +24,11 @@ stale), no target pose, or the tool farther than ``grasp_max_distance`` from the
 ``auto_capture`` the node commands it itself when ``ff_sim/capture_status`` (ff_msgs/CaptureStatus) turns
 in_tolerance. Once it says captured, the controller resolves for the grasped system (section 3,
 ``ff_kinematics.grasp.grasped_at``; the status's manipulability is the grasped system's), in jog mode;
-any other state returns it to the chaser.
+any other state returns it to the chaser (and stabilise mode to jog). In stabilise mode
+(MODE_STABILISE, refused with the reason while no target is grasped) each cycle runs ff_teleop.stabilise's
+law on the grasped system (the arm to rest; with reaction wheels the wheels absorbing the momentum, the bus
+to rest), a new command at each joint state as in tracking; the status carries the law's
+``wheel_speed_ratio`` and ``bus_rate_left`` (NaN in the other modes).
 
 Everything that decides is ff_teleop.controller.Controller (the safety precedence and the tracking
 step, shared with ff_planner); this node keeps only callbacks and message translation.
@@ -52,14 +58,14 @@ from ff_msgs.srv import SetTeleopMode
 from ff_msgs_py.convert import (
     array_to_pose,
     float64_multi_array,
-    joint_positions_to_array,
     joint_state_from_cdr,
+    joint_state_to_arrays,
     pose_to_array,
     stamp_seconds,
     twist_to_array,
 )
 from ff_teleop import COMMAND_FRAMES, ControllerConfig, Mode, Resolution, Resolver, ResolverConfig
-from ff_teleop.controller import MODES, Controller, GraspConfig
+from ff_teleop.controller import Controller, GraspConfig
 from ff_teleop.nodes.qos import LATEST_STATE_QOS, OPERATOR_LINK_QOS
 
 
@@ -144,6 +150,7 @@ class TeleopNode(Node):
         # refused by its length before rclpy builds it.
         self.create_subscription(JointState, "joint_states", self.on_joint_state, LATEST_STATE_QOS, raw=True)
         self.create_subscription(PoseStamped, "base_pose", self.on_base_pose, LATEST_STATE_QOS)
+        self.create_subscription(TwistStamped, "base_twist", self.on_base_twist, LATEST_STATE_QOS)
         self.create_subscription(PoseStamped, "target_pose", self.on_target_pose, LATEST_STATE_QOS)
         self.create_subscription(TwistStamped, "target_twist", self.on_target_twist, LATEST_STATE_QOS)
         self.create_service(SetTeleopMode, "~/set_mode", self.on_set_mode, qos_profile=SERVICE_QOS)
@@ -206,18 +213,17 @@ class TeleopNode(Node):
     def on_joint_state(self, serialized: bytes) -> None:
         try:
             message = joint_state_from_cdr(serialized, self.robot.n)
+            positions, rates = joint_state_to_arrays(message, self.robot.joint_names)
             self.controller.update_joint_positions(
-                joint_positions_to_array(message, self.robot.joint_names),
-                self.now(),
-                stamp_seconds(message.header.stamp) or None,
+                positions, self.now(), stamp_seconds(message.header.stamp) or None, rates
             )
             self.joint_state_stamp = message.header.stamp
             self.rejected_state["joint_states"] = ""
         except ValueError as error:
             self.rejected_state["joint_states"] = f"joint_states rejected: {error}"
             self.reject(self.rejected_state["joint_states"])
-        if self.controller.mode is Mode.TRACK:  # the docking frame moved: a new tracking step is due
-            self.command_due()
+        if self.controller.mode in (Mode.TRACK, Mode.STABILISE):  # the docking frame moved, or the
+            self.command_due()  # grasped system: a new tracking or stabilise step is due
 
     def on_base_pose(self, message: PoseStamped) -> None:
         try:
@@ -226,6 +232,16 @@ class TeleopNode(Node):
         except ValueError as error:
             self.rejected_state["base_pose"] = f"base_pose rejected: {error}"
             self.reject(self.rejected_state["base_pose"])
+
+    def on_base_twist(self, message: TwistStamped) -> None:
+        try:
+            if message.header.frame_id != self.settings.world_frame:
+                raise ValueError(
+                    f"frame {brief(message.header.frame_id)}, expected {self.settings.world_frame!r}"
+                )
+            self.controller.update_base_twist(twist_to_array(message), self.now())
+        except ValueError as error:
+            self.reject(f"base_twist rejected: {error}")
 
     def on_target_pose(self, message: PoseStamped) -> None:
         try:
@@ -263,8 +279,9 @@ class TeleopNode(Node):
 
     # ---------------------------------------------------------------------------------- services
     def on_set_mode(self, request: SetTeleopMode.Request, response: SetTeleopMode.Response):
-        if request.mode not in MODES.values():
-            response.success, response.message = False, f"unknown mode {request.mode}; 0 = jog, 1 = track"
+        if request.mode not in {mode.value for mode in Mode}:
+            known = ", ".join(f"{mode.value} = {mode.name.lower()}" for mode in Mode)
+            response.success, response.message = False, f"unknown mode {request.mode}; {known}"
             return response
         try:
             self.controller.set_mode(Mode(request.mode))
@@ -327,7 +344,10 @@ class TeleopNode(Node):
             self.get_logger().info(f"target captured: resolving for {controller.robot.name}, jog mode")
         elif message.state != CaptureStatus.CAPTURED and controller.holding_target:
             controller.release_target()
-            self.get_logger().info(f"target {message.state} ({message.reason}): resolving for the chaser")
+            self.get_logger().info(
+                f"target {message.state} ({message.reason}): resolving for the chaser, "
+                f"{controller.mode.name.lower()} mode"
+            )
         if (
             self.grasp.auto_capture
             and message.state == CaptureStatus.IN_TOLERANCE
@@ -407,6 +427,9 @@ class TeleopNode(Node):
             singular_region_distance=self.singular_region_distance(),
             locked_joints=list(result.locked_joints),
         )
+        law = self.controller.stabilisation  # the stabilise law's outcome (stabilise mode only)
+        status.wheel_speed_ratio = math.nan if law is None else float(law.wheel_speed_ratio)
+        status.bus_rate_left = [math.nan] * 3 if law is None else [float(v) for v in law.bus_rate_left]
         if self.controller.command_tag is not None:  # the stamp of the command in effect
             status.command_stamp = self.controller.command_tag
         status.header.stamp = now.to_msg()

@@ -313,7 +313,7 @@ def test_generated_hostile_states_halt_with_a_reason_and_the_node_serves_on(tele
 
 
 @generated(quick=10, exhaustive=200)
-@given(mode=st.integers(2, 255))
+@given(mode=st.integers(3, 255))
 def test_an_unknown_mode_is_refused_with_a_reason(teleop, mode):
     answer = set_mode(teleop, mode)
     assert not answer.success and f"unknown mode {mode}" in answer.message

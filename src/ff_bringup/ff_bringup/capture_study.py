@@ -239,7 +239,7 @@ def stabilise_section(stabilised: list[dict]) -> str:
         if wheels is not None:
             wheel_cells = [
                 ", ".join(f"{w:.1f}" for w in wheels),
-                f"{after['wheel_speed_limit_rad_s'][0]:g}",
+                f"{after['wheel_speed_limit_rad_s'][0]:.0f}",
                 f"{after['wheel_speed_ratio']:.3f}",
                 f"{after['bus_rate_left_deg_s']:.1e}",
             ]
@@ -247,9 +247,9 @@ def stabilise_section(stabilised: list[dict]) -> str:
             run["robot"],
             f"{run['capture_time_s']:.2f}",
             f"{STABILISE_AFTER[run['robot']]:g}",
-            f"{after['base_rate_deg_s']:.2g}",
-            f"{after['rigid_rate_deg_s']:.4f}",
-            f"{after['rate_gap_deg_s']:.1e}",
+            f"{after['base_rate_deg_s']:.4g}",
+            f"{after['rigid_rate_deg_s']:.4f}" + ("" if wheels is None else " (wheels locked)"),
+            f"{after['rate_gap_deg_s']:.1e}" if wheels is None else "—",  # the wheels turn: not one body
             "never" if rest is None else f"{rest:.1f}",
             *wheel_cells,
             f"{before:.5f} → {end:.5f}",

@@ -89,6 +89,28 @@ def test_impact_against_the_recorded_force(result):
     assert abs(summary["first_contact"]["relative_speed_mm_s"] - 1e3 * SCENARIO.closing_speed) < 1.0
 
 
+def test_the_bag_carries_the_capture_status_ff_sim_publishes(result):
+    """/ff_sim/capture_state holds ff_msgs/CaptureStatus at every step (as ff_sim's ~/capture_status): the
+    plant's tolerance in each, the states in the order of the sequence, captured from the plant's latch on."""
+    summary, _, plant, bag = result
+    statuses = [m for topic, _, m in decoded_messages(bag) if topic == capture.STATE_TOPIC]
+    wrenches = [m for topic, _, m in decoded_messages(bag) if topic == capture.CONTACT_TOPIC]
+    assert len(statuses) == len(wrenches) > 0
+    tolerance = plant.tolerance
+    expected = (tolerance.position_m, tolerance.angle_rad, tolerance.linear_speed_m_s,
+                tolerance.angular_rate_rad_s, tolerance.max_contact_force_n)  # fmt: skip
+    for status in (statuses[0], statuses[-1]):
+        assert (status.position_tolerance, status.angle_tolerance, status.speed_tolerance,
+                status.rate_tolerance, status.max_contact_force) == expected  # fmt: skip
+    states = [s.state for s in statuses]
+    order = [state for k, state in enumerate(states) if k == 0 or state != states[k - 1]]
+    assert order[-2:] == ["closing", "captured"] and order[0] in ("approaching", "in_tolerance"), order
+    first = next(s for s in statuses if s.state == "captured")
+    latched_at = first.header.stamp.sec + 1e-9 * first.header.stamp.nanosec
+    assert plant.latch_time <= latched_at < plant.latch_time + 2 * plant.model.opt.timestep
+    assert summary["capture_time_s"] == plant.latch_time
+
+
 @pytest.mark.parametrize(
     "argv, reason",
     [

@@ -222,14 +222,16 @@ def settled(plant, series: Series, law) -> dict:
 @dataclasses.dataclass
 class Series:
     """A run's history at every MuJoCo step: time, joint states, the tool's contact wrench (world axes,
-    torque about ee), the capture state and the relative speed, the base's angular rate."""
+    torque about ee), the capture status (ff_physics.capture.CaptureStatus, judged by ``tolerance``), the
+    relative speed, the base's angular rate."""
 
     joint_names: tuple[str, ...]
     time: list = dataclasses.field(default_factory=list)
     q: list = dataclasses.field(default_factory=list)
     dq: list = dataclasses.field(default_factory=list)
     wrench: list = dataclasses.field(default_factory=list)
-    state: list = dataclasses.field(default_factory=list)
+    status: list = dataclasses.field(default_factory=list)
+    tolerance: object = None  # the plant's ff_physics.capture.CaptureTolerance
     relative_speed: list = dataclasses.field(default_factory=list)
     base_rate: list = dataclasses.field(default_factory=list)
     reason: str = ""
@@ -243,7 +245,8 @@ class Series:
         self.q.append(state.q.copy())
         self.dq.append(state.joint_rates.copy())
         self.wrench.append(plant.contact_wrench())
-        self.state.append(f"{status.state.value}: {status.reason}")
+        self.status.append(status)
+        self.tolerance = plant.tolerance
         self.relative_speed.append(status.relative_speed_m_s)
         self.base_rate.append(float(np.linalg.norm(state.base_twist[3:])))
 
@@ -260,27 +263,26 @@ JOINT_TOPIC = "/joint_states"
 def write_bag(series: Series, directory: pathlib.Path) -> None:
     """A rosbag2 (MCAP) bag of the run, written by ff_bag's writer, stamped on the plant's clock (t = 0 at
     the epoch): ``/joint_states`` (sensor_msgs/JointState) at 100 Hz, ``/ff_sim/contact_wrench``
-    (geometry_msgs/WrenchStamped, frame ``world``) and ``/ff_sim/capture_state`` (std_msgs/String,
-    ``state: reason``, when it changes) at every MuJoCo step."""
+    (geometry_msgs/WrenchStamped, frame ``world``) and ``/ff_sim/capture_state`` (ff_msgs/CaptureStatus, the
+    message ff_sim publishes on ``ff_sim/capture_status``, with the plant's tolerance) at every MuJoCo step."""
     from builtin_interfaces.msg import Time
     from geometry_msgs.msg import WrenchStamped
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
 
     from ff_bag.qos import QosProfile
     from ff_bag.schema import type_description_hash
     from ff_bag.writer import BagWriter
+    from ff_msgs_py.convert import capture_status_message
 
     types = {JOINT_TOPIC: "sensor_msgs/msg/JointState", CONTACT_TOPIC: "geometry_msgs/msg/WrenchStamped",
-             STATE_TOPIC: "std_msgs/msg/String"}  # fmt: skip
+             STATE_TOPIC: "ff_msgs/msg/CaptureStatus"}  # fmt: skip
     every = max(1, round(DT / (series.time[1] - series.time[0]))) if len(series.time) > 1 else 1
     with BagWriter(directory) as writer:
         channels = {
             topic: writer.add_topic(topic, kind, [QosProfile(depth=10)], type_description_hash(kind))
             for topic, kind in types.items()
         }
-        last_state = None
         for k, t in enumerate(series.time):
             stamp_ns = round(t * 1e9)
             stamp = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
@@ -290,10 +292,9 @@ def write_bag(series: Series, directory: pathlib.Path) -> None:
             wrench.wrench.force.x, wrench.wrench.force.y, wrench.wrench.force.z = map(float, f)
             wrench.wrench.torque.x, wrench.wrench.torque.y, wrench.wrench.torque.z = map(float, tau)
             writer.write(channels[CONTACT_TOPIC], stamp_ns, stamp_ns, serialize_message(wrench))
-            if series.state[k] != last_state:
-                last_state = series.state[k]
-                message = serialize_message(String(data=last_state))
-                writer.write(channels[STATE_TOPIC], stamp_ns, stamp_ns, message)
+            status = capture_status_message(series.status[k], series.tolerance)
+            status.header.stamp = stamp
+            writer.write(channels[STATE_TOPIC], stamp_ns, stamp_ns, serialize_message(status))
             if k % every == 0:
                 joints = JointState(name=list(series.joint_names))
                 joints.header.stamp = stamp

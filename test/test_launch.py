@@ -40,7 +40,7 @@ def test_logs_are_prefixed_and_ctrl_c_stops_every_process_in_reverse_order(tmp_p
     launcher = NodeProcess.ff("launch", description)
     launcher.wait_for_line(r"^\[second\] up second")
     assert any(line.startswith("[first] up first") for line in launcher.lines)
-    assert launcher.stop(signal.SIGINT) == 0
+    assert launcher.stop(signal.SIGINT) == 0, "".join(launcher.lines)
     output = "".join(launcher.lines)
     assert output.index("[second] stopping second") < output.index("[first] stopping first")
     assert "stopped: received SIGINT" in output

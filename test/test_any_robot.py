@@ -23,6 +23,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ff_kinematics import FreeFloatingRobot, TargetSatellite, manipulability, satellite_distance
 from ff_kinematics.nodes.common import REGIONS_QOS, REGIONS_TOPIC
+from ff_kinematics.singular_regions import cached_singular_regions
 from ff_msgs.msg import Jacobian, TeleopStatus
 from ff_msgs.srv import OptimizeInitialConfiguration
 from ff_msgs_py.convert import array_to_twist, joint_state_to_arrays, msg_to_jacobian, pose_to_array
@@ -153,12 +154,17 @@ def suite(request, tmp_path_factory):
     path = made.write(tmp_path_factory.mktemp(made.name))
     robot = FreeFloatingRobot.from_urdf_string(made.urdf, made.ee_frame)
     same_robot = ["-p", f"urdf_path:={path}", "-p", f"ee_frame:={made.ee_frame}"]
-    # Regions for the renamed arm only (their markers' frame is checked), at a coarse resolution.
-    regions = (
-        ["-p", "singular_regions_max_step:=0.2", "-p", "singular_regions_wire_spacing:=0.4"]
-        if made.name == "renamed"
-        else ["-p", "singular_regions:=false"]
-    )
+    # Regions for the renamed arm only (their markers' frame is checked), at a coarse resolution. Computed
+    # here first, at the test's priority, into this run's cache: kinematics_node's niced computation then
+    # reads them instead of starving behind the four nodes (96 s measured at load 4).
+    coarse = {"max_step": 0.2, "wire_spacing": 0.4}
+    if made.name == "renamed":
+        cached_singular_regions(robot, **coarse)
+        regions = [
+            arg for name, value in coarse.items() for arg in ("-p", f"singular_regions_{name}:={value}")
+        ]
+    else:
+        regions = ["-p", "singular_regions:=false"]
     processes = [
         NodeProcess.ros_node(
             "ff_kinematics",

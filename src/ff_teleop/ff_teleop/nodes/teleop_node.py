@@ -2,8 +2,8 @@
 
 Subscribes ``~/twist_cmds`` (geometry_msgs/TwistStamped, ``header.frame_id`` ``world`` or ``ee``),
 ``~/twist_cmds_unstamped`` (geometry_msgs/Twist, frame by the ``unstamped_frame`` parameter),
-``joint_states``, ``base_pose``, ``base_twist`` (stabilise mode: with the joint states' velocities, the
-momentum the law brings to rest), ``target_pose`` and ``target_twist``. Section 4's singular regions, for
+``joint_states``, ``base_pose``, ``base_twist`` (while a target is held, for stabilise mode: with the joint
+states' velocities, the momentum the law brings to rest), ``target_pose`` and ``target_twist``. Section 4's singular regions, for
 the status's distance to them, are read from ``singular_regions_file`` (``ff regions --json``) or
 computed at start by the library in a child process (shared with kinematics_node through the library's
 cache). It publishes ``joint_velocity_commands`` (std_msgs/Float64MultiArray, robot.joint_names order)
@@ -150,7 +150,9 @@ class TeleopNode(Node):
         # refused by its length before rclpy builds it.
         self.create_subscription(JointState, "joint_states", self.on_joint_state, LATEST_STATE_QOS, raw=True)
         self.create_subscription(PoseStamped, "base_pose", self.on_base_pose, LATEST_STATE_QOS)
-        self.create_subscription(TwistStamped, "base_twist", self.on_base_twist, LATEST_STATE_QOS)
+        # base_twist only while a target is held (stabilise needs it, nothing else does): a 100 Hz callback
+        # less in every other cycle, where the latency bounds of docs/faults.md are measured.
+        self.base_twist_subscription = None
         self.create_subscription(PoseStamped, "target_pose", self.on_target_pose, LATEST_STATE_QOS)
         self.create_subscription(TwistStamped, "target_twist", self.on_target_twist, LATEST_STATE_QOS)
         self.create_service(SetTeleopMode, "~/set_mode", self.on_set_mode, qos_profile=SERVICE_QOS)
@@ -341,9 +343,14 @@ class TeleopNode(Node):
                 )
                 return
             controller.hold_target(grasped_at(self.robot, self.target, *state))
+            self.base_twist_subscription = self.create_subscription(
+                TwistStamped, "base_twist", self.on_base_twist, LATEST_STATE_QOS
+            )
             self.get_logger().info(f"target captured: resolving for {controller.robot.name}, jog mode")
         elif message.state != CaptureStatus.CAPTURED and controller.holding_target:
             controller.release_target()
+            self.destroy_subscription(self.base_twist_subscription)
+            self.base_twist_subscription = None
             self.get_logger().info(
                 f"target {message.state} ({message.reason}): resolving for the chaser, "
                 f"{controller.mode.name.lower()} mode"

@@ -87,7 +87,11 @@ def test_a_frozen_simulator_halts_the_arm_within_the_state_timeout(two_hosts):
 def test_a_killed_teleop_stops_the_joints_and_its_restart_commands_again(two_hosts):
     """ff_teleop SIGKILLed while commanding: ff_sim's watchdog (its command_timeout, 0.5 s) stops the joints;
     the restarted ff_teleop rejoins and the arm is commanded again."""
-    (finding,) = sc.freeze_teleop(two_hosts, 1.0, kill=True)
+    for _ in range(3):  # killed while its last command was a halt, ff_teleop stopped the joints itself
+        (finding,) = sc.freeze_teleop(two_hosts, 1.0, kill=True)
+        if finding.values["moving"]:
+            break
+    assert finding.values["moving"], finding.measured
     stop = finding.values["stop_latency"]
     # The watchdog, not something else: not before its timeout; its steps may run late on a busy machine
     # (docs/faults.md reports the measured value against command_timeout + two steps).

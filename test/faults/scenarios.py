@@ -870,8 +870,11 @@ def freeze_teleop(s: TwoHostSuite, seconds: float = 1.0, kill: bool = False) -> 
     fault.what = "SIGKILL, restart" if kill else f"SIGSTOP {seconds:g} s, SIGCONT"
     fault.finish(s)
     obs = fault.obs
-    # The last joint command's arrival on the robot host (ff_sim's copy arrives alike).
-    last_command = max(int(r[1]) for r in obs["cmd"] if int(r[2]) < fault.t_fault + int(0.05e9))
+    # The last joint command's arrival on the robot host (ff_sim's copy arrives alike). Only a moving one
+    # leaves the stop to ff_sim's watchdog: a halt (ff_teleop judged a state stale at that instant) stops
+    # the joints itself.
+    last = max((r for r in obs["cmd"] if int(r[2]) < fault.t_fault + int(0.05e9)), key=lambda r: int(r[1]))
+    last_command, moving = int(last[1]), any(float(v) for v in last[3:])
     stopped = min(
         int(r[2]) for r in obs["js"] if int(r[2]) > last_command and not any(float(v) for v in r[11:18])
     )
@@ -885,9 +888,11 @@ def freeze_teleop(s: TwoHostSuite, seconds: float = 1.0, kill: bool = False) -> 
             f"ff_sim stops the joints within its command_timeout + two steps ({m.fmt_ms(m.SIM_STOP_BOUND)}) of "
             "the last command's arrival (the first step past the timeout, its timer up to a step late)",
             f"joints stopped {m.fmt_ms(latency)} after the last command; commanded again "
-            f"{m.fmt_ms(resume)} after {fault.back_from}" + (f" (first status {first!r})" if first else ""),
-            holds=latency <= m.SIM_STOP_BOUND,
-            values={"stop_latency": latency, "resume": resume},
+            f"{m.fmt_ms(resume)} after {fault.back_from}"
+            + (f" (first status {first!r})" if first else "")
+            + ("" if moving else "; its last command was a halt: the watchdog was not exercised"),
+            holds=moving and latency <= m.SIM_STOP_BOUND,
+            values={"stop_latency": latency, "resume": resume, "moving": moving},
         )
     ]
 

@@ -78,8 +78,8 @@ def test_at_20_percent_loss_the_arm_follows_within_the_rate_limit(two_hosts, rob
 
 def test_a_frozen_simulator_halts_the_arm_within_the_state_timeout(two_hosts):
     (finding,) = sc.freeze_sim(two_hosts, 0.5)
-    # state_timeout + one cycle after ff_teleop took the last state; the probe's receipt (the reference here)
-    # precedes ff_teleop's callback by up to one more cycle, its executor being busy with the 100 Hz cycle.
+    # state_timeout + one cycle after the last state's arrival (ff_teleop counts from the middleware's receive
+    # time, as the probe's here), and one more for the instant it acts: a busy executor acts up to a cycle late.
     assert finding.values["halt_latency"] <= m.HALT_BOUND + m.CYCLE, finding.measured
     assert "stale" in finding.measured, finding.measured
 

@@ -3,9 +3,9 @@
 (``~/reset``), ``~/grasp`` closes it, ff_sim says captured; the operator jogs the grasped target, then
 ``~/set_mode`` stabilise (refused, with the reason, before the capture).
 
-Checked against momentum conservation computed here from ff_sim's states at the latch, not from the law:
-the chaser's momentum by ff_kinematics (Pinocchio) plus the target's rigid-body momentum from its pose and
-twist, summed about the system's centre of mass; the common rate is I_sys^-1 h with I_sys the grasped
+Checked against momentum conservation computed here from ff_sim's states just after the latch, not from
+the law: the chaser's momentum by ff_kinematics (Pinocchio) plus the target's rigid-body momentum from its
+pose and twist, summed about the system's centre of mass; the common rate is I_sys^-1 h with I_sys the grasped
 system's (ff_kinematics.attach_target on the final poses). tecsas (no attitude control, the issue's
 4 deg/s tumble) settles there, base and target alike, the arm at rest; tecsas_rw (0.2 deg/s, so that the
 wheels' 0.2 N m hold it in 1.5 s) brings the bus to rest, the wheels within their limits, the angular
@@ -45,11 +45,17 @@ RATE_TOLERANCE = math.radians(0.01)  # rad/s: the common rate (tecsas: 0.65 deg/
 # 1e-3 deg/s the wheels were 3 % short of the speed that holds the bus: still slewing)
 BUS_AT_REST = math.radians(1e-4)
 WAIT = 90.0  # s, at most for each phase: the plant's time runs at a tenth of real time at load 19
-# N m s: the angular momentum's drift from the latch to the rest (physics.md: MuJoCo's step drifts 1e-4 of
-# tecsas' 6.8 N m s in 20 s; measured here 5e-4 N m s on tecsas_rw's 0.34)
-ANGULAR_DRIFT = 2e-3
+# N m s: the angular momentum's drift from just after the latch to the rest (physics.md: MuJoCo's step
+# drifts 1e-4 of tecsas' 6.8 N m s in 20 s; measured here 3.5e-5 on tecsas, 3e-6-1.4e-5 on tecsas_rw's 0.34)
+ANGULAR_DRIFT = 5e-4
 LINEAR_DRIFT = 1e-3  # N s (the chaser and the target start at rest: some 0 N s)
+# s of plant time: the momentum is counted from this long after the latch. At the latch the fingers are
+# still closing, then ring on the post; their mass is in the last link at the open position in the chaser
+# model, so that motion is not counted: the count swung by up to 2.1e-3 N m s and 1e-3 N s in the first
+# 0.15 s, then drifted 4e-5 N m s over 6 s (measured on tecsas)
+LATCH_SETTLED = 0.5
 TOPICS = ("joint_states", "base_pose", "base_twist", "target_pose", "target_twist")
+TWISTS = ("base_twist", "target_twist")
 
 
 def stamp_ns(message) -> int:
@@ -71,8 +77,8 @@ class Rig:
         self.samples: dict[int, dict] = {}  # ff_sim's states by stamp (ns): topic -> message
         self.statuses: list[TeleopStatus] = []
         self.capture: CaptureStatus | None = None
-        self.latch: dict | None = None  # the first complete state at or after the captured status
-        self.captured_at: int | None = None
+        self.latch: dict | None = None  # the first complete state LATCH_SETTLED after the captured status
+        self.counted_from: int | None = None  # ns: plant time, the captured status's stamp plus LATCH_SETTLED
         kinds = (JointState, PoseStamped, TwistStamped, PoseStamped, TwistStamped)
         for topic, kind in zip(TOPICS, kinds, strict=True):
             node.create_subscription(kind, f"/{name}/{topic}", self.keeper(topic), 50)
@@ -88,8 +94,8 @@ class Rig:
             self.samples.setdefault(stamp_ns(message), {})[topic] = message
             while len(self.samples) > 50:
                 del self.samples[min(self.samples)]
-            if self.latch is None and self.captured_at is not None:
-                complete = [s for s, m in self.samples.items() if s >= self.captured_at and len(m) == 5]
+            if self.latch is None and self.counted_from is not None:
+                complete = [s for s, m in self.samples.items() if s >= self.counted_from and len(m) == 5]
                 if complete:
                     self.latch = self.samples[min(complete)]
 
@@ -97,8 +103,8 @@ class Rig:
 
     def on_capture(self, message: CaptureStatus) -> None:
         self.capture = message
-        if message.state == CaptureStatus.CAPTURED and self.captured_at is None:
-            self.captured_at = stamp_ns(message)
+        if message.state == CaptureStatus.CAPTURED and self.counted_from is None:
+            self.counted_from = stamp_ns(message) + round(LATCH_SETTLED * 1e9)
 
     def state(self) -> dict | None:
         """The newest complete state."""
@@ -210,8 +216,12 @@ def stabilised():
 
         def settled(rig) -> bool:
             rates = np.asarray(rig.state()["joint_states"].velocity)
-            bus = np.linalg.norm(twist_to_array(rig.state()["base_twist"])[3:])
-            return np.abs(rates[:7]).max() < ARM_AT_REST and (rig.name == "tecsas" or bus < BUS_AT_REST)
+            # with the wheels, the bus and the target it holds at rest: the latch is stiff, not rigid, and
+            # the bus passed through rest while the target still turned (the wheels 3 % short of holding it)
+            bus, target = (np.linalg.norm(twist_to_array(rig.state()[twist])[3:]) for twist in TWISTS)
+            return np.abs(rates[:7]).max() < ARM_AT_REST and (
+                rig.name == "tecsas" or max(bus, target) < BUS_AT_REST
+            )
 
         try:
             spin_until(node, lambda: all(settled(rig) for rig in rigs), WAIT, "the grasped systems at rest")

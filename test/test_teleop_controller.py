@@ -406,3 +406,30 @@ def test_stabilise_only_with_the_target_grasped_and_the_measured_motion():
     assert c.mode is Mode.JOG and c.robot is ROBOT
     c.step(0.2)
     assert c.stabilisation is None
+
+
+def test_stabilise_steps_on_the_joint_rates_and_base_twist_of_one_instant():
+    """A stamped joint state waits for the base twist of its stamp: stepped with the twist of the state
+    before, while the arm slews, the momentum would be that of neither instant."""
+    from ff_kinematics.grasp import grasped_at
+    from ff_teleop.stabilise import stabilise
+
+    c = controller()
+    c.update_base_pose(BASE, 0.0)
+    c.update_target(TARGET, TARGET_TWIST)
+    c.update_joint_positions(Q, 0.0, stamp=1.00, rates=np.zeros(7))
+    c.update_base_twist(np.zeros(6), 0.0, stamp=1.00)
+    c.hold_target(grasped_at(ROBOT, SATELLITE, Q, BASE, TARGET))
+    c.set_mode(Mode.STABILISE)
+    first = c.step(0.0)
+    assert first.status is Status.NO_WARNING, first.text
+    rates = np.full(7, 0.05)
+    twist = c.robot.base_twist(Q, BASE, rates)  # the base's reaction to the arm's rates: zero momentum
+    c.update_joint_positions(Q, 0.01, stamp=1.01, rates=rates)
+    waiting = c.step(0.01)  # the base twist is still the one of 1.00 s: the last command holds
+    np.testing.assert_array_equal(waiting.joint_rates, first.joint_rates)
+    c.update_base_twist(twist, 0.011, stamp=1.01)
+    paired = c.step(0.011)
+    law = stabilise(c.robot, Q, BASE, rates, twist, 0.01)
+    np.testing.assert_allclose(paired.joint_rates, law.joint_rates, atol=1e-12)
+    assert not np.array_equal(paired.joint_rates, first.joint_rates)

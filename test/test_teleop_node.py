@@ -341,7 +341,9 @@ def test_tracking_mode_follows_the_docking_point_of_the_spinning_target(suite):
         restart(harness, SetTeleopMode.Request.MODE_TRACK, spin=SPIN)
         harness.commanding(np.zeros(6), 1000, what="10 s of tracking", of="states")
         statuses = list(harness.statuses)
-        assert all(s.mode == TeleopStatus.MODE_TRACK for s in statuses), collections.Counter((s.mode, s.code, s.text[:60]) for s in statuses)
+        assert all(s.mode == TeleopStatus.MODE_TRACK for s in statuses), collections.Counter(
+            (s.mode, s.code, s.text[:60]) for s in statuses
+        )
         clean = all(s.code == TeleopStatus.NO_WARNING and s.flags == 0 for s in statuses)
         if clean:
             break

@@ -224,7 +224,7 @@ class Controller:
         """The chaser's resolver while a target is held (:meth:`hold_target`); None: none is."""
         self._last_step: float | None = None
         self._q = self._base_pose = self._target_pose = self._target_twist = None
-        self._q_stamp = self._target_stamp = None
+        self._q_stamp = self._target_stamp = self._base_twist_stamp = None
         self._q_time = self._base_time = self._base_twist_time = -math.inf
         self._joint_rates = self._base_twist = None  # measured (stabilise mode); None: not received
         self._law: Stabilisation | None = None  # the law's last step, on the state measured at _law_at
@@ -274,10 +274,12 @@ class Controller:
             raise
         self._base_time = now
 
-    def update_base_twist(self, twist, now: float) -> None:
+    def update_base_twist(self, twist, now: float, stamp: float | None = None) -> None:
         """The base's measured twist (its origin's velocity and angular velocity, world axes, as
-        :meth:`FreeFloatingRobot.base_twist`), received at ``now``: the stabilise law's (the momentum)."""
+        :meth:`FreeFloatingRobot.base_twist`), received at ``now``: the stabilise law's (the momentum);
+        ``stamp``: when the plant measured it (its clock, as the joint positions' ``stamp``)."""
         self._base_twist = None
+        self._base_twist_stamp = stamp
         try:
             self._base_twist = as_vector("base_twist", twist, 6)
             self._base_twist_problem = ""
@@ -543,14 +545,19 @@ class Controller:
         stamps (the plant's; at most ``max_reference_step``): stepped again on the same state (a twist,
         the watchdog) over the few ms since the last cycle, it would command the measured rates again and
         barely slew (measured in the nodes: the wheels at a twentieth of their torque's acceleration);
-        between states its last command holds."""
+        between states its last command holds. The momentum needs the joint rates and the base twist of
+        one instant: with both stamped, a joint state waits for the base twist of its stamp (or a later
+        one, from a source that stamps them apart). ff_sim publishes the joint state first, and the base
+        twist of 10 ms before, while the wheels slew, put the momentum off by up to 10 % (measured on
+        tecsas_rw: wheel_speed_ratio 0.0051-0.0068 around the 0.0060 the wheels settled at)."""
         self._stale_since = None
         resolver, problem = self.resolver, self._motion_problem_at(now)
         if problem:
             self._law = None
             return self._halted(resolver.at_rest(Status.COMMAND_STALE, f"cannot stabilise: {problem}"))
         q, base_pose = self._q, self._base_pose
-        if self._law is None or self._law_at != self._q_time:  # a new measured state: one step of the law
+        # a new measured state, with its base twist: one step of the law
+        if self._law is None or (self._law_at != self._q_time and self._base_twist_measured()):
             interval = dt
             if self._q_stamp is not None and self._law is not None and self._law_stamp is not None:
                 interval = min(max(self._q_stamp - self._law_stamp, 0.0), self.config.max_reference_step)
@@ -563,6 +570,11 @@ class Controller:
         result.manipulability = manipulability(self.robot.generalized_jacobian(q, base_pose))
         result.scale = 1.0
         return result
+
+    def _base_twist_measured(self) -> bool:
+        """Whether the base twist was measured with (or after) the joint rates (unstamped: taken as so)."""
+        twist, joints = self._base_twist_stamp, self._q_stamp
+        return twist is None or joints is None or twist >= joints
 
     def _motion_problem_at(self, now: float) -> str:
         """Why the measured joint rates or base twist are unusable at ``now`` (empty: they are usable)."""

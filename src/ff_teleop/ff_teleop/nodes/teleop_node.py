@@ -36,6 +36,7 @@ step, shared with ff_planner); this node keeps only callbacks and message transl
 
 import dataclasses
 import math
+import time
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.node import Node
@@ -183,6 +184,14 @@ class TeleopNode(Node):
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def arrival(self, info: dict) -> float:
+        """When the middleware received a message (s, the node's clock), from which its state timeout
+        counts: its callback runs later behind a busy executor's cycles (measured: up to 22 ms at 100 Hz
+        on a 2-core VM), and timed from the callback a state went stale that much late."""
+        now = self.now()
+        received = info["received_timestamp"]  # system clock, ns (0: the middleware did not say)
+        return now - max(time.time_ns() - received, 0) * 1e-9 if received else now
+
     # ------------------------------------------------------------------------------------ inputs
     def on_twist_stamped(self, message: TwistStamped) -> None:
         stamp = message.header.stamp
@@ -212,12 +221,12 @@ class TeleopNode(Node):
             self.reject(self.controller.command_problem)
         self.command_due()
 
-    def on_joint_state(self, serialized: bytes) -> None:
+    def on_joint_state(self, serialized: bytes, info: dict) -> None:
         try:
             message = joint_state_from_cdr(serialized, self.robot.n)
             positions, rates = joint_state_to_arrays(message, self.robot.joint_names)
             self.controller.update_joint_positions(
-                positions, self.now(), stamp_seconds(message.header.stamp) or None, rates
+                positions, self.arrival(info), stamp_seconds(message.header.stamp) or None, rates
             )
             self.joint_state_stamp = message.header.stamp
             self.rejected_state["joint_states"] = ""
@@ -227,23 +236,27 @@ class TeleopNode(Node):
         if self.controller.mode in (Mode.TRACK, Mode.STABILISE):  # the docking frame moved, or the
             self.command_due()  # grasped system: a new tracking or stabilise step is due
 
-    def on_base_pose(self, message: PoseStamped) -> None:
+    def on_base_pose(self, message: PoseStamped, info: dict) -> None:
         try:
-            self.controller.update_base_pose(self.world_pose(message), self.now())
+            self.controller.update_base_pose(self.world_pose(message), self.arrival(info))
             self.rejected_state["base_pose"] = ""
         except ValueError as error:
             self.rejected_state["base_pose"] = f"base_pose rejected: {error}"
             self.reject(self.rejected_state["base_pose"])
 
-    def on_base_twist(self, message: TwistStamped) -> None:
+    def on_base_twist(self, message: TwistStamped, info: dict) -> None:
         try:
             if message.header.frame_id != self.settings.world_frame:
                 raise ValueError(
                     f"frame {brief(message.header.frame_id)}, expected {self.settings.world_frame!r}"
                 )
-            self.controller.update_base_twist(twist_to_array(message), self.now())
+            self.controller.update_base_twist(
+                twist_to_array(message), self.arrival(info), stamp_seconds(message.header.stamp) or None
+            )
         except ValueError as error:
             self.reject(f"base_twist rejected: {error}")
+        if self.controller.mode is Mode.STABILISE:  # the joint state of its stamp may be waiting for it
+            self.command_due()
 
     def on_target_pose(self, message: PoseStamped) -> None:
         try:

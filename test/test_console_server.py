@@ -160,7 +160,9 @@ def test_a_flood_of_twists_is_rate_limited(server):
                 message = json.loads(socket.recv(timeout=1))
             except TimeoutError:
                 break
-            assert "rate" in message["reason"]
+            # the connection's limit or the console's (the same rate: which of the two buckets runs out
+            # first is a matter of microseconds between their clock readings)
+            assert "rate" in message["reason"], message
             rejected += 1
     accepted = len(server.commands)
     assert accepted + rejected == 200

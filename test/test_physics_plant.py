@@ -185,6 +185,33 @@ def test_saturation_and_position_stops_as_the_kinematic_plant(satellite):
     assert np.max(np.abs(rates[-1])) < 1e-6  # halted there
 
 
+def test_the_stops_taken_once_per_call_away_from_them_change_nothing(satellite, monkeypatch):
+    """Clear of its stops, a ``step`` call takes the stops once (ff_physics.plant.STOP_CLEARANCE); the
+    same motion, into a stop and out again, with the stops taken at every MuJoCo step is the same bit for bit."""
+    import ff_physics.plant
+
+    robot = FreeFloatingRobot.reference("tecsas")
+    q0 = START.copy()
+    q0[1] = robot.upper[1] - np.radians(2.0)  # joint 2 reaches its stop in the first half second
+
+    def run() -> np.ndarray:
+        plant = MujocoSimulation(robot, tumbling(satellite, 10.0), q0, BASE)
+        states = []
+        for k in range(300):
+            rates = sinusoidal_joint_rates(k * DT, AMPLITUDES, PERIODS, PHASES)
+            rates[1] = robot.velocity_limits[1] * (1.0 if k < 150 else -1.0)
+            plant.command(rates)
+            plant.step(DT if k % 7 else 1.3 * DT)  # some calls of 7 MuJoCo steps, not 5
+            states.append(np.concatenate((plant.state.q, plant.state.joint_rates, plant.state.base_pose)))
+        return np.array(states)
+
+    once = run()
+    monkeypatch.setattr(ff_physics.plant, "STOP_CLEARANCE", np.inf)  # never clear: every step takes them
+    every_step = run()
+    assert np.max(once[:, 1]) > robot.upper[1] - 1e-6  # it did reach the stop
+    np.testing.assert_array_equal(once, every_step)
+
+
 def test_a_diverging_step_is_refused_and_undone(satellite, tmp_path, monkeypatch):
     """MuJoCo resets a diverging state to the model's rest; the plant refuses the step instead."""
     monkeypatch.chdir(tmp_path)  # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working directory

@@ -222,7 +222,7 @@ a console takes over 1 s after its last twist
                 )
             if not self.bucket.allow():
                 raise Rejected(
-                    f"twist: more than the console's {self.rate:g} twists/s across all its clients"
+                    f"twist: more than the console's rate of {self.rate:g} twists/s across all its clients"
                 )
             self.holder, self.last = client, now
 

@@ -24,7 +24,7 @@ errors halve with the step; at :data:`TIMESTEP` = 0.002 s with the ``implicit`` 
 Coriolis terms' derivatives: three times less momentum drift than ``implicitfast``), a 20 s approach of the
 reference tecsas_rw agrees with the kinematic plant to 3e-6 m and 2e-5 rad in base pose and 2e-7 rad in the
 joints, the total momentum of chaser + target drifts by 1e-4 of itself, and the plant runs at some 40x
-real time on one core (0.01 s: 90x, but five times the errors).
+real time on one core (0.01 s: 90x, but five times the errors); 17.5-21x on a slower VM (docs/physics.md).
 """
 
 from __future__ import annotations
@@ -140,6 +140,10 @@ def build_model(
         actuator.set_to_motor()  # the servo torque, computed by MujocoSimulation.step
     return spec.compile()
 
+
+STOP_CLEARANCE = 4.0
+"""A joint this many times its velocity limit's travel in a ``step`` call from its stops cannot reach one
+in that call (its servo holds it within the limit; a contact would have to drive it at four times it)."""
 
 _DIVERGENCE = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -302,10 +306,20 @@ class MujocoSimulation(HeldCommand):
         servo = self.model.dof_armature[self._qvel] / h  # N m s/rad: the armature to the rate in a step
         capture = self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld]
         record, wrench = dataclasses.replace(self.contact_record), self._wrench
+        lower, upper, limits = robot.lower, robot.upper, robot.velocity_limits
+        q = data.qpos[self._qpos]
+        # Farther from every stop than STOP_CLEARANCE times what the velocity limit covers in this call, the
+        # stops bind in none of its steps: their rates are the saturated command, plant_joint_rates' own
+        # result there, without its per-step cost (with the state read-out below: 1.2x the real-time
+        # factor, 16-17x to 17.5-21x on a quiet 2-core VM, bench/bench_physics.py).
+        clearance = STOP_CLEARANCE * limits * dt
+        saturated = None
+        if (np.minimum(q - lower, upper - q) > clearance).all():
+            saturated = np.minimum(np.maximum(command, -limits), limits)
         for k in range(count):
-            rates = plant_joint_rates(
-                data.qpos[self._qpos], command, robot.lower, robot.upper, robot.velocity_limits, h
-            )
+            rates = saturated
+            if rates is None:
+                rates = plant_joint_rates(data.qpos[self._qpos], command, lower, upper, limits, h)
             # A dead-beat velocity servo, explicit: MuJoCo's implicit integrator would treat a velocity
             # actuator's damping implicitly, but its constraint solver (contacts, the latch) computes the
             # forces as if there were none, and pulls the target by meganewtons when a latched arm stops.
@@ -448,10 +462,10 @@ class MujocoSimulation(HeldCommand):
 
     def _chaser_state(self) -> ChaserState:
         data, base, velocity = self.data, self._base_qpos, self._base_qvel
-        w, x, y, z = data.qpos[base + 3 : base + 7] / np.linalg.norm(data.qpos[base + 3 : base + 7])
-        pose = np.array([*data.qpos[base : base + 3], x, y, z, w])
-        rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
-        twist = np.concatenate(
-            (data.qvel[velocity : velocity + 3], rotation @ data.qvel[velocity + 3 : velocity + 6])
-        )
+        quaternion = data.qpos[base + 3 : base + 7]  # MuJoCo's (w, x, y, z)
+        quaternion = quaternion / math.sqrt(quaternion @ quaternion)
+        pose = np.concatenate((data.qpos[base : base + 3], quaternion[1:], quaternion[:1]))
+        twist = np.empty(6)  # the free joint's angular velocity is in the base frame: to world axes
+        twist[:3] = data.qvel[velocity : velocity + 3]
+        mujoco.mju_rotVecQuat(twist[3:], data.qvel[velocity + 3 : velocity + 6], quaternion)
         return ChaserState(data.qpos[self._qpos].copy(), pose, data.qvel[self._qvel].copy(), twist)

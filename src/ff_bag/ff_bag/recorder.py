@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass
 
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -118,6 +119,10 @@ class Recorder:
             name,
             self._callback(name, channel_id),
             qos_to_rclpy(subscription_for_offers(offers, 0, READER_HISTORY)),
+            # No event handlers: the QoS is made from the publishers' offers (it cannot be incompatible), and
+            # rclpy's two default handlers per subscription joined every wait (--all beside ff_sim and
+            # ff_teleop, 20 s: 10.3-10.9 s of CPU with them, 8.5-8.7 s without)
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
             raw=True,
         )
         self.topics[name] = _RecordedTopic(type_name, channel_id, subscription)

@@ -121,7 +121,7 @@ class Recorder:
             qos_to_rclpy(subscription_for_offers(offers, 0, READER_HISTORY)),
             # No event handlers: the QoS is made from the publishers' offers (it cannot be incompatible), and
             # rclpy's two default handlers per subscription joined every wait (--all beside ff_sim and
-            # ff_teleop, 20 s: 10.3-10.9 s of CPU with them, 8.5-8.7 s without)
+            # ff_teleop, 20 s: 10.3-10.9 s of CPU with them, 6.8-8.7 s without)
             event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
             raw=True,
         )

@@ -24,6 +24,16 @@ from ff_kinematics.robot import FreeFloatingRobot
 from ff_kinematics.target import TumblingTarget
 
 
+def saturated_joint_rates(command: np.ndarray, velocity_limits: np.ndarray) -> np.ndarray:
+    """The commanded joint rates, each within its velocity limit (what the arm executes away from its stops).
+
+    >>> saturated_joint_rates(np.array([0.5, -2.0, 0.1]), np.array([1.0, 1.0, 0.05])).tolist()
+    [0.5, -1.0, 0.05]
+    """
+    # np.minimum/np.maximum are np.clip's arithmetic (none: comparisons) at half its call overhead.
+    return np.minimum(np.maximum(command, -velocity_limits), velocity_limits)
+
+
 def plant_joint_rates(
     q: np.ndarray,
     command: np.ndarray,
@@ -33,8 +43,7 @@ def plant_joint_rates(
     dt: float,
 ) -> np.ndarray:
     """Joint rates a real arm executes over ``dt``: saturated per joint, and stopping on the position limits."""
-    # np.minimum/np.maximum are np.clip's arithmetic (none: comparisons) at half its call overhead.
-    rates = np.minimum(np.maximum(command, -velocity_limits), velocity_limits)
+    rates = saturated_joint_rates(command, velocity_limits)
     return np.minimum(np.maximum(rates, (lower - q) / dt), (upper - q) / dt)
 
 

@@ -38,7 +38,13 @@ import pinocchio as pin
 
 from ff_kinematics.conventions import as_pose, as_scalar, as_vector
 from ff_kinematics.robot import FreeFloatingRobot
-from ff_kinematics.simulation import ChaserState, HeldCommand, PlantConfig, plant_joint_rates
+from ff_kinematics.simulation import (
+    ChaserState,
+    HeldCommand,
+    PlantConfig,
+    plant_joint_rates,
+    saturated_joint_rates,
+)
 from ff_kinematics.target import TargetSatellite, TumblingTarget
 from ff_physics.capture import (
     CaptureState,
@@ -309,13 +315,13 @@ class MujocoSimulation(HeldCommand):
         lower, upper, limits = robot.lower, robot.upper, robot.velocity_limits
         q = data.qpos[self._qpos]
         # Farther from every stop than STOP_CLEARANCE times what the velocity limit covers in this call, the
-        # stops bind in none of its steps: their rates are the saturated command, plant_joint_rates' own
-        # result there, without its per-step cost (with the state read-out below: 1.2x the real-time
+        # stops bind in none of its steps: their rates are the saturated command (plant_joint_rates' own
+        # result there), without its per-step cost (with the state read-out below: 1.2x the real-time
         # factor, 16-17x to 17.5-21x on a quiet 2-core VM, bench/bench_physics.py).
         clearance = STOP_CLEARANCE * limits * dt
         saturated = None
         if (np.minimum(q - lower, upper - q) > clearance).all():
-            saturated = np.minimum(np.maximum(command, -limits), limits)
+            saturated = saturated_joint_rates(command, limits)
         for k in range(count):
             rates = saturated
             if rates is None:

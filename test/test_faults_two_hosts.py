@@ -20,6 +20,7 @@ pytestmark = pytest.mark.skipif(
 
 from faults import measure as m  # noqa: E402
 from faults import scenarios as sc  # noqa: E402
+from faults import soak  # noqa: E402
 from faults.hosts import TwoHosts, creator, namespaces, ours  # noqa: E402
 from faults.suite import TwoHostSuite, probes, recorders, robot_nodes, start_sequences  # noqa: E402
 from ff_teleop.link import LinkDirection  # noqa: E402
@@ -108,6 +109,13 @@ def test_the_recorders_lost_nothing(two_hosts):
     assert values["lost_robot"] == 0 and values["lost_operator"] == 0, finding.measured
     assert values["missed"] == 0 and values["missed_robot"] == 0, finding.measured
     assert not any(values["gaps"].values()), values["gaps"]
+    # The soak's reading of the robot host's bag (`make soak` runs it only at its end): the chaser, at rest
+    # at every reset, keeps zero momentum, recomputed with Pinocchio from the recorded states.
+    bag = soak.analyse_bag(two_hosts.workdir / "bag_robot")
+    assert bag["teleop_cycles"] > 1000 and bag["sim_cycles"] > 1000, bag
+    series = bag["momentum"]
+    assert len(series.time) > 1000
+    assert series.linear_momentum.max() < 1e-9 and series.angular_momentum.max() < 1e-9, bag
 
 
 def test_an_interrupted_run_leaves_nothing_behind():

@@ -220,9 +220,10 @@ def test_a_diverging_step_is_refused_and_undone(satellite, tmp_path, monkeypatch
     plant.step(DT)
     plant.data.qvel[plant._base_qvel] = 1e11  # beyond MuJoCo's bound on a velocity (1e10)
     qpos, time = plant.data.qpos.copy(), plant.time
-    with pytest.raises(RuntimeError, match="diverged"):
-        plant.step(DT)
-    assert np.array_equal(plant.data.qpos, qpos) and plant.time == time
+    for _ in range(2):  # and again: MuJoCo's reset clears its warning counts, then counts this one
+        with pytest.raises(RuntimeError, match="diverged"):
+            plant.step(DT)
+        assert np.array_equal(plant.data.qpos, qpos) and plant.time == time
     with pytest.raises(ValueError, match="dt"):
         plant.step(0.0)
 

@@ -10,7 +10,8 @@ through), SIGSTOP of ff_sim for 0.5 s.
 
 Every 5 s the resident memory and CPU time of each process is read from /proc. At the end: RSS at start
 and end and its slope (a line fitted past the first minute, MiB/h), CPU (% of one core), ff_teleop's
-and ff_sim's missed cycles (gaps in the recorded status and joint-state stamps), and the chaser's
+and ff_sim's missed cycles (gaps in the recorded status and joint-state stamps), the messages each host's
+recorder lost (the sequence numbers both hosts publish, as make faults counts them), and the chaser's
 momentum and centre-of-mass drift over the run, recomputed with Pinocchio from the robot host's bag.
 Writes docs/soak.json and docs/soak.png, then rewrites docs/faults.md.
 
@@ -35,6 +36,7 @@ import numpy as np
 from faults import measure as m
 from faults import report
 from faults.hosts import has_root
+from faults.scenarios import recorded_everything
 from faults.suite import TwoHostSuite, python_module, recorders, ros_node, start_sequences
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -127,8 +129,8 @@ def missed_cycles(stamps_ns: np.ndarray, period: float) -> tuple[int, int]:
 
 def analyse_bag(bag: pathlib.Path) -> dict:
     from ff_bag.messages import decoded_messages
+    from ff_bringup.kinematics_demo import momentum_series
     from ff_kinematics import FreeFloatingRobot
-    from ff_kinematics.demo import momentum_series
 
     stamps = {"/ff_teleop/status": [], "/joint_states": []}
     codes = []
@@ -210,6 +212,7 @@ def main(argv=None) -> int:
             planner.send_signal(signal.SIGINT)
             planner.wait(30)
         load.append(os.getloadavg()[0])
+        (recorded,) = recorded_everything(s, "the soak's faults")
     bag = analyse_bag(work / "bag_robot")
     blind = commands_while_blind(work / "bag_operator", injected, 0.5)
     series = bag.pop("momentum")
@@ -232,6 +235,7 @@ def main(argv=None) -> int:
         "centre-of-mass drift (max over the run)": f"{series.com_drift.max():.2e} m",
         "operator station twists sent more than view_timeout into a partition toward it": f"{blind}",
         "faults injected": f"{len(injected)}",
+        "messages lost by the recorders (sequence numbers, both hosts)": f"{recorded.lost}: {recorded.measured}",
     }
     soak = {
         "date": datetime.datetime.now().isoformat(timespec="seconds"),

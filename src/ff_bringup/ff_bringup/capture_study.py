@@ -266,6 +266,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bag-root", type=pathlib.Path, default=pathlib.Path("bags"))
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
+    if not args.markdown.is_file():
+        print(
+            f"capture_study: {args.markdown} not found: give a page with a {BEGIN} ... {END} section",
+            file=sys.stderr,
+        )
+        return 2
     text = args.markdown.read_text()
     if BEGIN not in text or END not in text:
         print(f"capture_study: {args.markdown} has no {BEGIN} ... {END} section", file=sys.stderr)

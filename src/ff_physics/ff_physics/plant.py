@@ -24,7 +24,7 @@ errors halve with the step; at :data:`TIMESTEP` = 0.002 s with the ``implicit`` 
 Coriolis terms' derivatives: three times less momentum drift than ``implicitfast``), a 20 s approach of the
 reference tecsas_rw agrees with the kinematic plant to 3e-6 m and 2e-5 rad in base pose and 2e-7 rad in the
 joints, the total momentum of chaser + target drifts by 1e-4 of itself, and the plant runs at some 40x
-real time on one core (0.01 s: 90x, but five times the errors); 17.5-21x on a slower VM (docs/physics.md).
+real time on one core (0.01 s: 90x, but five times the errors); 22-26x on a slower VM (docs/physics.md).
 """
 
 from __future__ import annotations
@@ -151,16 +151,29 @@ STOP_CLEARANCE = 4.0
 """A joint this many times its velocity limit's travel in a ``step`` call from its stops cannot reach one
 in that call (its servo holds it within the limit; a contact would have to drive it at four times it)."""
 
-_DIVERGENCE = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
+_DIVERGENCE = np.array(
+    [
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+    ]
 )
+"""MuJoCo's warnings of a diverging state (each resets the state to the model's rest)."""
+_GRASPING = (CaptureState.CLOSING, CaptureState.CAPTURED)
+"""The capture states in which the fingers close (and the latch holds)."""
+_NO_WRENCH = np.zeros(6)
+_NO_WRENCH.flags.writeable = False  # shared by every step without contact: read only
 
 
-def _divergences(data: mujoco.MjData) -> int:
-    """How many times MuJoCo has found the state diverging (and reset it) in ``data``."""
-    return sum(int(data.warning[warning].number) for warning in _DIVERGENCE)
+def _index(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as a slice where they are consecutive (a view, faster than fancy indexing), else as is.
+
+    >>> _index(np.array([3, 4, 5])), _index(np.array([6, 7, 16]))
+    (slice(3, 6, None), array([ 6,  7, 16]))
+    """
+    if len(indices) and np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
+        return slice(int(indices[0]), int(indices[0]) + len(indices))
+    return indices
 
 
 class MujocoTarget:
@@ -249,6 +262,15 @@ class MujocoSimulation(HeldCommand):
         joints = [self.model.joint(name) for name in robot.joint_names]
         self._qpos = np.array([int(j.qposadr[0]) for j in joints])
         self._qvel = np.array([int(j.dofadr[0]) for j in joints])
+        self._drive_armature = self.model.dof_armature[self._qvel].copy()
+        # The step loop's indices, as views where they are consecutive (every call pays for them 5 times).
+        self._arm_indices = _index(self._qpos), _index(self._qvel), _index(self._arm_actuators)
+        self._finger_indices = _index(self._tool.finger_qpos), _index(self._tool.finger_actuators)
+        self._closing = np.full(3, self.tool.closing_rate)
+        self._stop_travel = STOP_CLEARANCE * robot.velocity_limits
+        # Views of the data's arrays, each fetched once (every attribute read of MjData makes a new one).
+        self._qpos_qvel_ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._warnings = self.data.warning.number
         base = self.model.joint(robot.model.names[1])
         self._base_qpos, self._base_qvel = int(base.qposadr[0]), int(base.dofadr[0])
         free = self.model.joint(TARGET_BODY)
@@ -293,7 +315,7 @@ class MujocoSimulation(HeldCommand):
         self.latch_time: float | None = None
         """s: when the latch closed (None: not latched)."""
         self.contact_record = ContactRecord()
-        self._wrench = np.zeros(6)  # the tool's wrench during the last MuJoCo step
+        self._wrench = _NO_WRENCH  # the tool's wrench during the last MuJoCo step
 
     def step(self, dt: float) -> None:
         """Advance by ``dt`` seconds in equal MuJoCo steps of at most :attr:`timestep`; each step saturates
@@ -306,60 +328,72 @@ class MujocoSimulation(HeldCommand):
         command = self.held_command()
         count = max(1, math.ceil(dt / self.timestep - 1e-9))
         h = dt / count
-        model, data, robot = self.model, self.data, self.robot
-        model.opt.timestep = h
-        before = data.qpos.copy(), data.qvel.copy(), _divergences(data)
-        servo = self.model.dof_armature[self._qvel] / h  # N m s/rad: the armature to the rate in a step
-        capture = self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld]
-        record, wrench = dataclasses.replace(self.contact_record), self._wrench
+        model, data, robot, parts = self.model, self.data, self.robot, self._tool
+        if model.opt.timestep != h:
+            model.opt.timestep = h
+        # MuJoCo counts a diverging state in a warning and resets the state (and the counts, before it adds
+        # that one): counted from zero here, any count after the steps is a divergence in them.
+        self._warnings[_DIVERGENCE] = 0
+        before = data.qpos.copy(), data.qvel.copy()
+        servo = self._drive_armature / h  # N m s/rad: the armature to the rate in a step
+        capture = self._capture, self._reason, self._closing_since, data.eq_active[parts.weld]
+        record, wrench = None, self._wrench  # the contact record copied before its first change only
         lower, upper, limits = robot.lower, robot.upper, robot.velocity_limits
-        q = data.qpos[self._qpos]
+        (arm_qpos, arm_qvel, arm_ctrl), (finger_qpos, finger_ctrl) = self._arm_indices, self._finger_indices
+        qpos, qvel, ctrl = self._qpos_qvel_ctrl
+        closing, grasping = self._closing, self._capture in _GRASPING
+        q = qpos[arm_qpos]
         # Farther from every stop than STOP_CLEARANCE times what the velocity limit covers in this call, the
         # stops bind in none of its steps: their rates are the saturated command (plant_joint_rates' own
-        # result there), without its per-step cost (with the state read-out below: 1.2x the real-time
-        # factor, 16-17x to 17.5-21x on a quiet 2-core VM, bench/bench_physics.py).
-        clearance = STOP_CLEARANCE * limits * dt
+        # result there), without its per-step cost (with the state read-out below: 16-17x to 17.5-21x real
+        # time on a quiet 2-core VM, bench/bench_physics.py).
+        clearance = self._stop_travel * dt
         saturated = None
         if (np.minimum(q - lower, upper - q) > clearance).all():
             saturated = saturated_joint_rates(command, limits)
         for k in range(count):
             rates = saturated
             if rates is None:
-                rates = plant_joint_rates(data.qpos[self._qpos], command, lower, upper, limits, h)
+                rates = plant_joint_rates(qpos[arm_qpos], command, lower, upper, limits, h)
             # A dead-beat velocity servo, explicit: MuJoCo's implicit integrator would treat a velocity
             # actuator's damping implicitly, but its constraint solver (contacts, the latch) computes the
             # forces as if there were none, and pulls the target by meganewtons when a latched arm stops.
-            data.ctrl[self._arm_actuators] = servo * (rates - data.qvel[self._qvel])
-            data.ctrl[self._tool.finger_actuators] = self._finger_rates()
+            ctrl[arm_ctrl] = servo * (rates - qvel[arm_qvel])
+            # The fingers close while grasping or latched; else they go back to open and are held there (a
+            # rate proportional to the angle, at most the closing rate: no slam on the open stop).
+            if grasping:
+                ctrl[finger_ctrl] = closing
+            else:
+                ctrl[finger_ctrl] = -np.minimum(qpos[finger_qpos] * FINGER_RETURN_GAIN, closing)
             mujoco.mj_step(model, data)
-            self._capture_step(self.time + (k + 1) * h, h)
-        if _divergences(data) != before[2]:
-            data.qpos[:], data.qvel[:] = before[:2]
-            self._capture, self._reason, self._closing_since, data.eq_active[self._tool.weld] = capture
-            self.contact_record, self._wrench = record, wrench
+            if data.ncon or grasping:
+                if record is None:
+                    record = dataclasses.replace(self.contact_record)
+                self._capture_step(self.time + (k + 1) * h, h)
+                grasping = self._capture in _GRASPING
+            else:
+                self._wrench = _NO_WRENCH
+        if any(self._warnings[_DIVERGENCE].tolist()):
+            data.qpos[:], data.qvel[:] = before
+            self._capture, self._reason, self._closing_since, data.eq_active[parts.weld] = capture
+            self.contact_record = self.contact_record if record is None else record
+            self._wrench = wrench
             mujoco.mj_forward(model, data)
             raise RuntimeError(f"the MuJoCo plant diverged within a step of {dt} s; state left as it was")
         self.time += dt
         self.state = self._chaser_state()
 
     # ----------------------------------------------------------------------------------- capture
-    def _finger_rates(self) -> np.ndarray:
-        """The fingers' rate commands: closing while grasping or latched; else back to open and held there
-        (a rate proportional to the angle, at most the closing rate: no slam on the open stop)."""
-        rate = self.tool.closing_rate
-        if self._capture in (CaptureState.CLOSING, CaptureState.CAPTURED):
-            return np.full(3, rate)
-        return -np.minimum(self.data.qpos[self._tool.finger_qpos] * FINGER_RETURN_GAIN, rate)
-
     def _capture_step(self, time: float, h: float) -> None:
-        """After one MuJoCo step: the contact record, the force limit, the latch, a miss."""
+        """After a MuJoCo step with a contact or while grasping: the contact record, the force limit, the
+        latch, a miss."""
         data, parts, state = self.data, self._tool, self._capture
-        force, self._wrench = 0.0, np.zeros(6)
+        force, self._wrench = 0.0, _NO_WRENCH
         if data.ncon or state is CaptureState.CAPTURED:
             self._wrench = tool_wrench(self.model, data, parts)
             force = float(np.linalg.norm(self._wrench[:3]))
             self.contact_record.add(time, force, h, lambda: relative_motion(self.model, data, parts))
-        if state not in (CaptureState.CLOSING, CaptureState.CAPTURED):
+        if state not in _GRASPING:
             return
         limit = self.tolerance.max_contact_force_n
         if force > limit:
@@ -468,10 +502,14 @@ class MujocoSimulation(HeldCommand):
 
     def _chaser_state(self) -> ChaserState:
         data, base, velocity = self.data, self._base_qpos, self._base_qvel
-        quaternion = data.qpos[base + 3 : base + 7]  # MuJoCo's (w, x, y, z)
-        quaternion = quaternion / math.sqrt(quaternion @ quaternion)
-        pose = np.concatenate((data.qpos[base : base + 3], quaternion[1:], quaternion[:1]))
+        w, x, y, z = data.qpos[base + 3 : base + 7].tolist()  # MuJoCo's order
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        quaternion = np.array((w / norm, x / norm, y / norm, z / norm))
+        pose = np.empty(7)  # (x, y, z, qx, qy, qz, qw)
+        pose[:3], pose[3:6], pose[6] = data.qpos[base : base + 3], quaternion[1:], quaternion[0]
         twist = np.empty(6)  # the free joint's angular velocity is in the base frame: to world axes
         twist[:3] = data.qvel[velocity : velocity + 3]
         mujoco.mju_rotVecQuat(twist[3:], data.qvel[velocity + 3 : velocity + 6], quaternion)
-        return ChaserState(data.qpos[self._qpos].copy(), pose, data.qvel[self._qvel].copy(), twist)
+        return ChaserState(
+            data.qpos[self._qpos], pose, data.qvel[self._qvel], twist
+        )  # (copies: index arrays)

@@ -37,6 +37,7 @@ import time
 import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
@@ -258,11 +259,18 @@ def main() -> int:
         lines.put("quit")
 
     threading.Thread(target=read_stdin, daemon=True).start()
+    # One executor for the whole run: rclpy.spin_once(node) adds the node to the global executor and removes
+    # it again at every call, a new wait set for every message observed.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     probe.emit("ready", time.time_ns(), args.role)
-    last_matched = None
+    last_matched, next_check = None, 0.0
     try:
         while True:
-            rclpy.spin_once(node, timeout_sec=0.005)
+            executor.spin_once(timeout_sec=0.005)
+            if (now := time.monotonic()) < next_check:
+                continue  # the harness's commands, the pending calls and discovery: every 5 ms at most
+            next_check = now + 0.005
             probe.send_pending()
             matched = probe.matched()
             if matched != last_matched:

@@ -95,7 +95,11 @@ class HostProcess:
             bufsize=1,
             env=env,
             cwd=FAULTS_DIR.parent,
-            start_new_session=True,  # a Ctrl-C on the harness's terminal is the harness's to forward
+            # A process group of its own (a Ctrl-C on the harness's terminal is the harness's to forward), not
+            # a session: the kernel's autogroup scheduling gives every session an equal share of the CPU
+            # whatever its niceness, so in sessions of their own CONTROL_NICENESS and OBSERVER_NICENESS did
+            # nothing (ff_teleop, ff_sim, the recorders and the probes each got 20-27 % of a core, measured).
+            process_group=0,
         )
         self.pid = self.process.pid
         self._reader = threading.Thread(target=self._read, daemon=True)

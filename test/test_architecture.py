@@ -65,6 +65,7 @@ IMPORT_KEYS = {
     "coal": "coal",
     "mcap": "python3-mcap-pip",  # PyPI only: tools/rosdep.yaml
     "zstandard": "python3-zstandard",  # Debian's package: tools/rosdep.yaml
+    "threadpoolctl": "python3-threadpoolctl",  # Debian's package: tools/rosdep.yaml
     "lz4": "python3-lz4",  # Debian's package: tools/rosdep.yaml
     "foxglove": "python3-foxglove-sdk-pip",  # PyPI only: tools/rosdep.yaml
     "websockets": "python3-websockets",

@@ -12,8 +12,7 @@ import sys
 import pytest
 
 from ff_bringup.cli import main
-
-SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+from ff_kinematics.fast_linalg import SINGLE_THREAD_BLAS
 
 
 def test_at_2_5_s_round_trip_with_prediction_9_of_10_runs_reach_the_docking_point(tmp_path):

@@ -33,6 +33,9 @@ python3-mujoco-pip:
   ubuntu:
     pip:
       packages: [mujoco]
+python3-threadpoolctl:
+  debian: [python3-threadpoolctl]
+  ubuntu: [python3-threadpoolctl]
 python3-zstandard:
   debian: [python3-zstandard]
   ubuntu: [python3-zstandard]

@@ -7,9 +7,31 @@ Pinocchio calls around it; scipy's raw LAPACK wrappers cost ~1 µs. Used on the 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from scipy.linalg.lapack import dgesdd, dgesv, dgetrs, dpotrf, dpotrs
+
+SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The environment that makes BLAS and LAPACK run on the calling thread only (read when they load)."""
+
+
+def single_threaded_blas() -> bool:
+    """BLAS and LAPACK on the calling thread, in this process (already loaded: through threadpoolctl) and in
+    the processes it starts (the environment); nothing changed where the user set OPENBLAS_NUM_THREADS.
+    Returns whether it limited anything.
+
+    For the nodes, whose matrices are 6x6 to 6x13: OpenBLAS's threaded LAPACK (its dgetrs wakes a thread
+    for a 6x13 solve) costs more in waking threads than in arithmetic, 19-24 µs a solve against 3.5-7.6 µs
+    single-threaded beside two busy processes on 2 cores, and 0.9 ms a call in ff_teleop during the soak.
+    """
+    if "OPENBLAS_NUM_THREADS" in os.environ:
+        return False
+    from threadpoolctl import threadpool_limits
+
+    os.environ.update(SINGLE_THREAD_BLAS)
+    threadpool_limits(1)
+    return True
 
 
 def solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -45,11 +45,12 @@ import time
 import traceback
 from collections.abc import Callable, Iterable
 
+from ff_kinematics.fast_linalg import SINGLE_THREAD_BLAS
+
 CANCEL_SLOTS = 64
 """Cancellation flags shared by the owner and its workers, one per concurrent optimisation."""
 STARTUP_TIMEOUT = 120.0
 """Seconds the workers may take to start (import numpy, scipy, Pinocchio) on a loaded machine."""
-SINGLE_THREAD_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 _SERVE = "import signal; signal.signal(signal.SIGINT, signal.SIG_IGN); import ff_planner.pool; ff_planner.pool.serve()"
 _HEADER = struct.Struct("<Q")
 

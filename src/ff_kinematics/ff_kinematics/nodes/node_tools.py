@@ -11,6 +11,7 @@ from collections.abc import Callable
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.parameter import Parameter
 
+from ff_kinematics.fast_linalg import single_threaded_blas
 from ff_kinematics.parameters import parameter, parameter_fields
 
 _TYPES = {
@@ -208,6 +209,7 @@ def run_node(node_class, args=None, executor_factory=None) -> None:
     from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.signals import SignalHandlerOptions
 
+    single_threaded_blas()  # a node's matrices are small: threaded LAPACK only waits for its threads
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

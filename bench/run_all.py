@@ -8,6 +8,7 @@ headed by when, on what and at what load it ran. The page is rewritten after eac
 a benchmark that ran is replaced, everything else on the page (the other benchmarks' sections, the prose
 around them) is kept, and a benchmark without a section yet gets one at the end. So the page's numbers are
 the ones the benchmarks printed, never typed by hand, and a run of a few benchmarks updates only theirs.
+BLAS runs on one thread (unless OPENBLAS_NUM_THREADS is set), as in the nodes and the planner's workers.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import re
 import subprocess
 import sys
 import time
+
+from ff_kinematics.fast_linalg import single_threaded_blas
 
 HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -120,6 +123,10 @@ def main(argv: list[str]) -> int:
             f"no benchmark {', '.join(unknown)}; there are {[m.removeprefix('bench_') for m in modules]}"
         )
     selected = [m for m in modules if not args.names or m.removeprefix("bench_") in args.names]
+    # BLAS on one thread, as in the suite's nodes and planner workers: threaded, OpenBLAS's LAPACK waits for
+    # its threads on the 6x6 problems (the tracking step took 5.4-6.3 ms against 0.9 ms single-threaded on
+    # a machine at load 12), and the figures would measure the machine's load more than the code.
+    single_threaded_blas()
     on = machine()
     for module_name in selected:
         load_before = os.getloadavg()[0]

@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 
+from ff_kinematics.fast_linalg import SINGLE_THREAD_BLAS
+
 PROBE = """
 import json, os, subprocess, sys
 import numpy  # loaded before the call, as in a node (its imports load numpy and scipy first)
@@ -22,8 +24,8 @@ print(json.dumps({"before": before, "limited": limited, "after": after, "child":
 """
 
 
-def run(env_update: dict, drop=("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in drop}
+def run(env_update: dict) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in SINGLE_THREAD_BLAS}
     env.update(env_update)
     done = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 0, done.stderr

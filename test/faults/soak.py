@@ -212,10 +212,11 @@ def main(argv=None) -> int:
             planner.send_signal(signal.SIGINT)
             planner.wait(30)
         load.append(os.getloadavg()[0])
-        # The nodes stop first: at nice -5 in the harness's session they would leave the counting below (an
-        # hour's bags read several times) a fraction of a core.
-        for name in ("operator_station", "ff_teleop", "ff_planner", "ff_kinematics", "ff_sim"):
-            s.stop(name)
+        # The nodes stop first, the last started first: at nice -5 in the harness's session they would leave
+        # the counting below (an hour's bags read several times) a fraction of a core.
+        for name in reversed(list(s.processes)):
+            if not name.startswith(("recorder_", "probe_")):  # what the counting needs
+                s.stop(name)
         (recorded,) = recorded_everything(s, "the soak's faults")
     bag = analyse_bag(work / "bag_robot")
     blind = commands_while_blind(work / "bag_operator", injected, 0.5)

@@ -510,6 +510,5 @@ class MujocoSimulation(HeldCommand):
         twist = np.empty(6)  # the free joint's angular velocity is in the base frame: to world axes
         twist[:3] = data.qvel[velocity : velocity + 3]
         mujoco.mju_rotVecQuat(twist[3:], data.qvel[velocity + 3 : velocity + 6], quaternion)
-        return ChaserState(
-            data.qpos[self._qpos], pose, data.qvel[self._qvel], twist
-        )  # (copies: index arrays)
+        # Indexed by arrays, the joints' positions and rates are copies already.
+        return ChaserState(data.qpos[self._qpos], pose, data.qvel[self._qvel], twist)
